@@ -1,0 +1,101 @@
+"""Forward kinematics and whole-motion transforms, vectorised over frames."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .skeleton import Motion, Skeleton
+
+
+def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
+    """World rotations and positions of every joint.
+
+    Returns
+    -------
+    rotations : Rotation of shape [T * J], frame-major (reshape with index t * J + j)
+    positions : float array [T, J, 3], in the motion's units
+    """
+    T, J = motion.n_frames, motion.skeleton.n_joints
+    parents = motion.skeleton.parents
+    quats = np.empty((T, J, 4))
+    positions = np.empty((T, J, 3))
+    for j in range(J):
+        local = Rotation.from_quat(motion.rotations[:, j])
+        p = parents[j]
+        if p < 0:
+            quats[:, j] = local.as_quat()
+            positions[:, j] = motion.translations[:, j]
+        else:
+            parent = Rotation.from_quat(quats[:, p])
+            quats[:, j] = (parent * local).as_quat()
+            positions[:, j] = positions[:, p] + parent.apply(motion.translations[:, j])
+    return Rotation.from_quat(quats.reshape(-1, 4)), positions
+
+
+def joint_positions(motion: Motion) -> np.ndarray:
+    """World positions [T, J, 3] of every joint."""
+    return global_transforms(motion)[1]
+
+
+def end_site_positions(motion: Motion) -> dict[int, np.ndarray]:
+    """World positions [T, 3] of each End Site, keyed by the joint that carries it."""
+    rotations, positions = global_transforms(motion)
+    J = motion.skeleton.n_joints
+    out = {}
+    for j, offset in motion.skeleton.end_sites.items():
+        rot = rotations[np.arange(motion.n_frames) * J + j]
+        out[j] = positions[:, j] + rot.apply(offset)
+    return out
+
+
+def drop_static_root(motion: Motion, tolerance: float = 1e-6) -> Motion:
+    """Remove a root that never moves and has one child, folding it into that child.
+
+    Some files (e.g. Bandai Namco's) put a non-body ``joint_Root`` above the hips;
+    removing it gives the usual form with the pelvis as root. Repeats while it applies.
+    """
+    sk = motion.skeleton
+    children = sk.children(0)
+    if sk.n_joints < 2 or len(children) != 1:
+        return motion
+    rot = Rotation.from_quat(motion.rotations[:, 0])
+    still = (np.abs(motion.translations[:, 0] - motion.translations[0, 0]).max() <= tolerance * sk.scale()
+             and (rot[0].inv() * rot).magnitude().max() <= 1e-6)
+    if not still:
+        return motion
+    child = children[0]
+    root_rot = rot[0]
+    keep = np.arange(1, sk.n_joints)
+    new_parents = sk.parents[keep] - 1
+    new_parents[child - 1] = -1
+    rotations = motion.rotations[:, keep].copy()
+    translations = motion.translations[:, keep].copy()
+    rotations[:, child - 1] = (root_rot * Rotation.from_quat(motion.rotations[:, child])).as_quat()
+    translations[:, child - 1] = motion.translations[0, 0] + root_rot.apply(motion.translations[:, child])
+    channels = list(sk.channels[1:])
+    skeleton = Skeleton([sk.names[j] for j in keep], new_parents, sk.offsets[keep].copy(), channels,
+                        {j - 1: off for j, off in sk.end_sites.items() if j > 0})
+    return drop_static_root(replace(motion, skeleton=skeleton, rotations=rotations, translations=translations),
+                            tolerance)
+
+
+def resample(motion: Motion, times: np.ndarray) -> Motion:
+    """The motion sampled at ``times`` (seconds from its frame 0), at the same frame rate label.
+
+    Rotations are interpolated by normalised linear quaternion blending between the
+    two neighbouring frames (indistinguishable from slerp at mocap frame spacing),
+    translations linearly; times outside the motion hold the end frames.
+    """
+    f = np.clip(np.asarray(times, float) * motion.fps, 0, motion.n_frames - 1)
+    i0 = np.floor(f).astype(int)
+    i1 = np.minimum(i0 + 1, motion.n_frames - 1)
+    a = (f - i0)[:, None, None]
+    q0, q1 = motion.rotations[i0], motion.rotations[i1]
+    sign = np.sign(np.sum(q0 * q1, axis=-1, keepdims=True))
+    sign[sign == 0] = 1
+    q = (1 - a) * q0 + a * sign * q1
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    t = (1 - a) * motion.translations[i0] + a * motion.translations[i1]
+    return replace(motion, rotations=q, translations=t)
