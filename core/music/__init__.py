@@ -1,0 +1,1 @@
+"""Decoding songs, their beat and bar grid, and per-bar musical features."""

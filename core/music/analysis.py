@@ -1,0 +1,130 @@
+"""Song analysis: beats, bar grid, per-bar climax and RMS, cached by file content."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import cache
+from ..errors import AudioError
+from .audio import SAMPLE_RATE, load_audio
+from .climax import bar_means, climax_curve, roughness
+from .grid import BarGrid, make_grid, nearest_beat, strongest_phase
+
+HOP = 512
+ANALYSIS_VERSION = b"song-analysis-2"
+SILENCE_RMS = 1e-4
+
+
+@dataclass(frozen=True)
+class SongFeatures:
+    """What the grid and bar features are built from; independent of the meter.
+
+    frame_times [F] s, rms [F], climax [F] (A'_s), beats [N] s, beat_accent [N]
+    (rise of low-frequency energy, < 200 Hz, within two frames of each beat), duration s.
+    """
+
+    frame_times: np.ndarray
+    rms: np.ndarray
+    climax: np.ndarray
+    beats: np.ndarray
+    beat_accent: np.ndarray
+    duration: float
+
+
+@dataclass(frozen=True)
+class SongAnalysis:
+    """A song's grid and per-bar features: bar_climax [K] (mean A'_s), bar_rms [K]."""
+
+    path: str
+    features: SongFeatures
+    grid: BarGrid
+    bar_climax: np.ndarray
+    bar_rms: np.ndarray
+
+    @property
+    def n_bars(self) -> int:
+        return self.grid.n_bars
+
+    def regrid(self, grid: BarGrid) -> "SongAnalysis":
+        """The same song on another grid (a corrected meter, downbeat or tempo)."""
+        return bar_analysis(self.path, self.features, grid)
+
+
+def song_features(y: np.ndarray, sr: int, bpm_hint: float | None = None) -> SongFeatures:
+    """Frame features and beats of samples ``y`` [n] at ``sr`` Hz."""
+    import librosa
+    S = np.abs(librosa.stft(y, n_fft=2048, hop_length=HOP))
+    rms = librosa.feature.rms(S=S, frame_length=2048)[0]
+    frame_times = librosa.frames_to_time(np.arange(len(rms)), sr=sr, hop_length=HOP)
+    duration = len(y) / sr
+    if rms.max() < SILENCE_RMS:
+        return SongFeatures(frame_times, rms, np.zeros_like(rms), np.array([]), np.array([]), duration)
+    mel = librosa.feature.melspectrogram(S=S ** 2, sr=sr, n_mels=64)
+    log_mel = librosa.power_to_db(mel)
+    flux = librosa.onset.onset_strength(S=log_mel, sr=sr)
+    low_bands = librosa.mel_frequencies(n_mels=64, fmax=sr / 2) < 200.0
+    low_energy = np.sqrt(mel[low_bands].sum(axis=0))
+    # linear, not log, energy rise: a loud kick must outweigh a soft one
+    low_onset = np.maximum(np.diff(low_energy, prepend=low_energy[0]), 0)
+    freqs = librosa.fft_frequencies(sr=sr, n_fft=2048)
+    rough = roughness(S[1:], freqs[1:])
+    n = min(len(rms), len(flux))
+    climax = climax_curve(rms[:n], rough[:n], flux[:n], sr / HOP)
+    _, beat_frames = librosa.beat.beat_track(onset_envelope=flux, sr=sr, hop_length=HOP,
+                                             start_bpm=bpm_hint or 120.0)
+    beat_frames = np.asarray(beat_frames, dtype=int)
+    window = np.clip(beat_frames[:, None] + np.arange(-2, 3), 0, len(low_onset) - 1)
+    accent = low_onset[window].max(axis=1)
+    beats = librosa.frames_to_time(beat_frames, sr=sr, hop_length=HOP)
+    return SongFeatures(frame_times[:n], rms[:n], climax, beats, accent, duration)
+
+
+def bar_analysis(path: str, features: SongFeatures, grid: BarGrid) -> SongAnalysis:
+    bars = grid.bars
+    return SongAnalysis(path, features, grid,
+                        bar_means(features.climax, features.frame_times, bars),
+                        bar_means(features.rms, features.frame_times, bars))
+
+
+def analyze_song(path: str | os.PathLike, beats_per_bar: int = 4, first_downbeat: float | None = None,
+                 bpm: float | None = None, use_cache: bool = True) -> SongAnalysis:
+    """Analyse a song file.
+
+    Parameters
+    ----------
+    beats_per_bar : the meter, 4 by default (3 for a waltz)
+    first_downbeat : seconds; the beat nearest it starts bar 0. None estimates it:
+        of the ``beats_per_bar`` beat phases, the one whose beats carry the most
+        low-frequency (< 200 Hz) onset energy.
+    bpm : a tempo hint for the beat tracker (to settle a tempo octave)
+
+    Raises AudioError for unreadable files, silence, or too few beats for one bar.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise AudioError(f"{path}: no such file")
+    key = cache.content_key(path, ANALYSIS_VERSION, repr(bpm).encode())
+    stored = cache.load_arrays("songs", key) if use_cache else None
+    if stored is not None:
+        duration = float(stored.pop("duration"))
+        features = SongFeatures(duration=duration, **stored)
+    else:
+        features = song_features(load_audio(path), SAMPLE_RATE, bpm)
+        if use_cache:
+            cache.save_arrays("songs", key, {k: np.asarray(v) for k, v in features.__dict__.items()})
+    if features.rms.max(initial=0) < SILENCE_RMS:
+        raise AudioError(f"{path}: the song is silent, there are no beats to dance to")
+    if len(features.beats) < beats_per_bar + 1:
+        raise AudioError(f"{path}: found {len(features.beats)} beats, not enough for one bar of {beats_per_bar}")
+    if first_downbeat is None:
+        phase = strongest_phase(features.beat_accent, beats_per_bar)
+    else:
+        phase = nearest_beat(features.beats, first_downbeat)
+    try:
+        grid = make_grid(features.beats, beats_per_bar, phase)
+    except AudioError as exc:
+        raise AudioError(f"{path}: {exc}") from None
+    return bar_analysis(str(path), features, grid)
