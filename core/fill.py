@@ -1,0 +1,200 @@
+"""The automatic fill: an exact shortest path through the bar-layered graph (eq. 5-9).
+
+    C(A, B)   = beta C_connect(A, B) + (1 - beta) C_music(q, B) + lambda C_stretch(q, B)
+    C_music   = |A'_s(q) - A'_s(q^B)|
+    S_pose    = sum_l gamma_l h(v_l(i^A)) . h(v_l(j^B))
+    S_move    = sum_l gamma_l g[h(v_l(j^B) - v_l(i^A)) . h(v_l'(i^A))] g[h(v_l(j^B) - v_l(i^A)) . h(v_l'(j^B))]
+    C_connect = 1 / max(S_pose + S_move, EPS)^2
+
+with g[x] = max(x, 0), h(a) = a / |a| (0 for a = 0), i^A the last frame of A,
+j^B the first of B, gamma_l the link weights of ``core.motion.features.LINKS``
+(normalised to sum 1). EPS = 0.05 caps the cost of opposite poses at 400.
+
+C_stretch = |log2(bar duration / segment duration)|; a segment whose stretch
+factor falls outside [STRETCH_MIN, STRETCH_MAX] cannot fill the bar (a pinned
+segment always can: the user's choice wins). The same segment never fills two
+consecutive bars; other repetition is left to the costs.
+
+The graph has one layer per bar; a path's cost is the sum of its node terms
+(music, stretch) and edge terms (connect). Pinned bars have one node. The
+shortest path is found by dynamic programming over the layers, which is exactly
+Dijkstra on this acyclic graph. Pins cut the song into independent runs of free
+bars; each run's solution is cached, so changing one pin re-solves only the
+runs beside it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import LibraryError
+from .library import Library, SegmentFeatures
+from .motion.features import LINK_WEIGHTS
+
+EPS = 0.05
+STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
+DEFAULT_BETA = 0.5
+DEFAULT_STRETCH_WEIGHT = 0.2
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-12)
+
+
+def connect_costs(f: SegmentFeatures, chunk: int = 256) -> np.ndarray:
+    """C_connect [M, M] (float32), row A (from), column B (to)."""
+    g = LINK_WEIGHTS[None, :, None]
+    exit_dir, entry_dir = _unit(f.exit_dir), _unit(f.entry_dir)
+    exit_rate, entry_rate = _unit(f.exit_rate), _unit(f.entry_rate)
+    M = len(exit_dir)
+    s_pose = (exit_dir * g).reshape(M, -1) @ entry_dir.reshape(M, -1).T
+    out = np.empty((M, M), dtype=np.float32)
+    for a in range(0, M, chunk):
+        b = slice(a, min(a + chunk, M))
+        step = _unit(entry_dir[None, :] - exit_dir[b, None])  # [a, M, L, 3]
+        out_going = np.maximum((step * exit_rate[b, None]).sum(-1), 0)
+        in_coming = np.maximum((step * entry_rate[None, :]).sum(-1), 0)
+        s_move = (out_going * in_coming) @ LINK_WEIGHTS
+        out[b] = 1.0 / np.maximum(s_pose[b] + s_move, EPS) ** 2
+    return out
+
+
+@dataclass(frozen=True)
+class Placement:
+    bar: int
+    segment: int
+    segment_id: str
+    pinned: bool
+    connect: float
+    music: float
+    stretch: float
+    stretch_factor: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    placements: list[Placement]
+    total_cost: float
+    beta: float
+
+    @property
+    def segments(self) -> np.ndarray:
+        return np.array([p.segment for p in self.placements])
+
+    def to_json(self, bars: np.ndarray) -> dict:
+        return {"bars": [{"index": p.bar, "start": float(bars[p.bar, 0]), "end": float(bars[p.bar, 1]),
+                          "segment": p.segment_id, "pinned": p.pinned, "stretch_factor": p.stretch_factor,
+                          "cost": {"connect": p.connect, "music": p.music, "stretch": p.stretch}}
+                         for p in self.placements],
+                "total_cost": self.total_cost, "beta": self.beta,
+                "objective": "sum over bars of beta*connect + (1-beta)*music + stretch"}
+
+
+@dataclass
+class Filler:
+    """The fill of one song from one library, with its costs computed once.
+
+    Parameters
+    ----------
+    bar_climax : [K] A'_s of each bar of the song
+    bar_durations : [K] seconds
+    connect : [M, M] C_connect; computed from the library when not given (the
+        costly part, reusable across songs)
+    """
+
+    lib: Library
+    bar_climax: np.ndarray
+    bar_durations: np.ndarray
+    beta: float = DEFAULT_BETA
+    stretch_weight: float = DEFAULT_STRETCH_WEIGHT
+    connect: np.ndarray | None = None
+    _runs: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.connect is None:
+            self.connect = connect_costs(self.lib.features)
+        f = self.lib.features
+        self.music = np.abs(self.bar_climax[:, None] - f.climax[None, :])  # [K, M]
+        self.factor = self.bar_durations[:, None] / f.duration[None, :]
+        self.stretch = np.abs(np.log2(self.factor))
+        self.fits = (self.factor >= STRETCH_MIN) & (self.factor <= STRETCH_MAX)
+        node = (1 - self.beta) * self.music + self.stretch_weight * self.stretch
+        self.node = np.where(self.fits, node, np.inf).astype(np.float32)
+        self.edge = (self.beta * self.connect).astype(np.float32)
+        np.fill_diagonal(self.edge, np.inf)
+        empty = np.flatnonzero(self.fits.sum(axis=1) < 2)
+        if len(empty):
+            q = int(empty[0])
+            raise LibraryError(
+                f"the library is too small for this song: bar {q} ({self.bar_durations[q]:.2f} s) is fitted by "
+                f"{int(self.fits[q].sum())} segments within stretch {STRETCH_MIN}-{STRETCH_MAX}; "
+                "add dances near this tempo or correct the song's tempo")
+
+    @property
+    def n_bars(self) -> int:
+        return len(self.bar_climax)
+
+    def _solve_run(self, a: int, b: int, left: int | None, right: int | None) -> tuple[list[int], float]:
+        """Best segments for free bars a..b-1 between fixed neighbours (None at the song's ends)."""
+        key = (a, b, left, right)
+        if key in self._runs:
+            return self._runs[key]
+        cost = self.node[a] + (self.edge[left] if left is not None else 0)
+        back = []
+        for q in range(a + 1, b):
+            total = cost[:, None] + self.edge
+            arg = np.argmin(total, axis=0)
+            back.append(arg)
+            cost = total[arg, np.arange(len(arg))] + self.node[q]
+        if right is not None:
+            cost = cost + self.edge[:, right]
+        last = int(np.argmin(cost))
+        best = float(cost[last])
+        path = [last]
+        for arg in reversed(back):
+            path.append(int(arg[path[-1]]))
+        path.reverse()
+        if not np.isfinite(best):
+            raise LibraryError(f"no admissible sequence of segments fills bars {a}-{b - 1} between their pins")
+        self._runs[key] = (path, best)
+        return path, best
+
+    def solve(self, pins: dict[int, int] | None = None) -> Plan:
+        """The minimum-cost plan with ``pins`` (bar -> segment index) fixed."""
+        pins = dict(pins or {})
+        K = self.n_bars
+        for q, m in pins.items():
+            if not 0 <= q < K:
+                raise LibraryError(f"pin on bar {q}: the song has bars 0-{K - 1}")
+        segments = np.empty(K, dtype=int)
+        fixed = sorted(pins)
+        bounds = [-1] + fixed + [K]
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            if hi < K:
+                segments[hi] = pins[hi]
+            if hi - lo > 1:
+                path, _ = self._solve_run(lo + 1, hi, pins.get(lo), pins.get(hi))
+                segments[lo + 1:hi] = path
+        return self.plan_of(segments, set(fixed))
+
+    def plan_of(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> Plan:
+        """The Plan and its costs for a given segment per bar (pinned bars may exceed the stretch range)."""
+        K = self.n_bars
+        bars = np.arange(K)
+        connect = np.zeros(K)
+        connect[1:] = self.connect[segments[:-1], segments[1:]]
+        music = self.music[bars, segments]
+        stretch = self.stretch[bars, segments]
+        total = float(self.beta * connect.sum() + (1 - self.beta) * music.sum() + self.stretch_weight * stretch.sum())
+        for q in range(1, K):
+            if segments[q] == segments[q - 1] and not {q, q - 1} <= pinned:
+                total = float("inf")
+        for q in bars:
+            if q not in pinned and not self.fits[q, segments[q]]:
+                total = float("inf")
+        ids = [s.id for s in self.lib.segments]
+        return Plan([Placement(int(q), int(segments[q]), ids[segments[q]], int(q) in pinned, float(connect[q]),
+                               float(music[q]), float(stretch[q]), float(self.factor[q, segments[q]]))
+                     for q in bars], total, self.beta)

@@ -1,0 +1,375 @@
+"""A motion library: dances of one hierarchy, cut into one segment per musical bar.
+
+Folder format: ``NAME.bvh`` with, optionally, its own music ``NAME.wav|flac|ogg|mp3``
+(audio time 0 = motion frame 0, shifted by ``audio_offset``) and ``NAME.json``
+(``beats_per_bar``, ``first_downbeat`` seconds, ``bpm``, ``audio_offset`` seconds,
+``tags``; all optional).
+
+Every dance is played on one reference skeleton: the first dance's (by file
+name). Other dances keep their joint rotations; their root path is scaled by the
+ratio of skeleton scales, their bone offsets replaced by the reference's.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import cache
+from .errors import ChoreoError, HierarchyMismatch, LibraryError
+from .fileio import atomic_write_bytes
+from .motion.bvh import read_bvh
+from .motion.features import intensity, kinematic_beats, link_directions, shape_descriptor, SHAPE_SAMPLES
+from .motion.kinematics import drop_static_root, joint_positions, resample
+from .motion.roles import find_roles, mirror_pairs
+from .motion.skeleton import Motion, Skeleton
+from .music.analysis import analyze_song
+from .music.climax import bar_means
+from .music.grid import BarGrid, grid_from_tempo, make_grid, nearest_beat
+
+AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
+LIBRARY_VERSION = b"library-1"
+Progress = Callable[[float, str], None]
+
+
+@dataclass
+class Dance:
+    """One imported dance on the library's reference skeleton, with its bar grid."""
+
+    name: str
+    motion: Motion
+    grid: BarGrid
+    has_music: bool
+    mirrored: bool = False
+    tags: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One bar of one dance: frames [start, stop) of dance ``dance``."""
+
+    id: str
+    dance: int
+    bar: int
+    start: int
+    stop: int
+    duration: float
+
+
+@dataclass
+class SegmentFeatures:
+    """Per-segment feature arrays, row m for segment m.
+
+    intensity [M] mean W(f); climax [M] mean A'_s of the source bar; rms [M] mean
+    RMS of the source bar; duration [M] s; entry_dir, entry_rate, exit_dir,
+    exit_rate [M, L, 3] link directions and their rates at the first and last
+    frame; shape [M, D] descriptor for similarity; sim_scale: the median squared
+    shape distance, which sets how fast Sim falls.
+    """
+
+    intensity: np.ndarray
+    climax: np.ndarray
+    rms: np.ndarray
+    duration: np.ndarray
+    entry_dir: np.ndarray
+    entry_rate: np.ndarray
+    exit_dir: np.ndarray
+    exit_rate: np.ndarray
+    shape: np.ndarray
+    sim_scale: float
+
+
+@dataclass
+class Library:
+    skeleton: Skeleton
+    roles: dict[str, int]
+    fps: float
+    dances: list[Dance]
+    segments: list[Segment]
+    features: SegmentFeatures
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        self._by_id = {s.id: i for i, s in enumerate(self.segments)}
+
+    def __len__(self) -> int:
+        return len(self.segments)
+
+    def index(self, segment_id: str) -> int:
+        try:
+            return self._by_id[segment_id]
+        except KeyError:
+            raise LibraryError(f"no segment '{segment_id}' in the library") from None
+
+    def clip(self, m: int) -> Motion:
+        s = self.segments[m]
+        return self.dances[s.dance].motion.frames(s.start, s.stop)
+
+    def dance_of(self, m: int) -> Dance:
+        return self.dances[self.segments[m].dance]
+
+    def similarity(self, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
+        """Sim [len(rows), len(cols)] in [0, 1]: exp(-|shape_a - shape_b|^2 / sim_scale)."""
+        a = self.features.shape[rows]
+        b = self.features.shape if cols is None else self.features.shape[cols]
+        d2 = (a ** 2).sum(1)[:, None] + (b ** 2).sum(1)[None, :] - 2 * a @ b.T
+        return np.exp(-np.maximum(d2, 0) / self.features.sim_scale)
+
+
+def _sidecar(bvh: Path) -> tuple[Path | None, dict]:
+    audio = next((bvh.with_suffix(ext) for ext in AUDIO_EXTENSIONS + tuple(e.upper() for e in AUDIO_EXTENSIONS)
+                  if bvh.with_suffix(ext).is_file()), None)
+    meta_path = bvh.with_suffix(".json")
+    meta = {}
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise LibraryError(f"{meta_path}: not valid JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise LibraryError(f"{meta_path}: must hold a JSON object")
+    return audio, meta
+
+
+def _on_reference(motion: Motion, ref: Skeleton, fps: float) -> Motion:
+    """Carry a dance over to the reference skeleton and frame rate, standing on y = 0."""
+    if abs(motion.fps - fps) > 1e-6:
+        times = np.arange(int(np.floor(motion.duration * fps))) / fps
+        motion = resample(motion, times)
+    root = motion.translations[:, 0] * (ref.scale() / motion.skeleton.scale())
+    translations = np.broadcast_to(ref.offsets, motion.translations.shape).copy()
+    translations[:, 0] = root
+    moved = Motion(ref, fps, motion.rotations, translations)
+    roles = find_roles(ref)
+    pos = joint_positions(moved)
+    feet = pos[:, [roles[k] for k in ("left_foot", "right_foot", "left_toe", "right_toe")], 1]
+    translations[:, 0, 1] -= np.percentile(feet.min(axis=1), 2)
+    return moved
+
+
+def mirror_motion(motion: Motion) -> Motion:
+    """The left-right mirror image of a motion (needs a mirror-symmetric rest skeleton)."""
+    sk = motion.skeleton
+    roles = find_roles(sk)
+    partner = mirror_pairs(sk)
+    rest = np.zeros((sk.n_joints, 3))
+    for j in range(1, sk.n_joints):
+        rest[j] = rest[sk.parents[j]] + sk.offsets[j]
+    axis = int(np.argmax(np.abs(rest[roles["left_hip"]] - rest[roles["right_hip"]])))
+    flip = np.ones(3)
+    flip[axis] = -1
+    if not np.allclose(sk.offsets[partner] * flip, sk.offsets, atol=1e-3 * sk.scale()):
+        raise LibraryError("mirroring needs a left-right symmetric rest skeleton; this one is not")
+    qflip = np.append(-flip, 1.0)  # reflection M R M keeps the vector part's component along the axis
+    rotations = motion.rotations[:, partner] * qflip
+    translations = motion.translations[:, partner] * flip
+    return replace(motion, rotations=rotations, translations=translations)
+
+
+def _dance_grid(name: str, motion: Motion, audio: Path | None, meta: dict, bpm: float | None,
+                beats_per_bar: int) -> tuple[BarGrid, np.ndarray | None, np.ndarray | None]:
+    """The dance's bar grid in motion time, with per-bar climax and RMS when it has music."""
+    bpb = int(meta.get("beats_per_bar", beats_per_bar))
+    offset = float(meta.get("audio_offset", 0.0))
+    first = meta.get("first_downbeat")
+    tempo = meta.get("bpm", bpm)
+    if audio is not None:
+        song = analyze_song(audio, bpb, None if first is None else float(first) + offset, tempo)
+        grid = make_grid(song.grid.beats - offset, bpb, song.grid.first_downbeat)
+        return grid, song.bar_climax, song.bar_rms
+    if tempo is None:
+        pos = joint_positions(motion)
+        tempo = estimate_motion_tempo(pos, motion.fps, motion.skeleton.scale())
+        if tempo is None:
+            raise LibraryError(f"{name}: no music, no bpm, and no steady kinematic beat to take a tempo from")
+    grid = grid_from_tempo(float(tempo), motion.duration, bpb, float(first or 0.0))
+    return grid, None, None
+
+
+def estimate_motion_tempo(positions: np.ndarray, fps: float, scale: float) -> float | None:
+    """Tempo (bpm) of a motion from its kinematic beats, or None when it has none.
+
+    The onset-like envelope is the deceleration of the mean joint speed; librosa's
+    tempo estimator then reads it as it reads an audio onset envelope.
+    """
+    import librosa
+    from .motion.features import mean_speed
+    speed = mean_speed(positions, fps, scale)
+    envelope = np.maximum(-np.gradient(speed), 0)
+    if envelope.max() <= 0 or len(kinematic_beats(positions, fps, scale)) < 4:
+        return None
+    tempo = librosa.feature.tempo(onset_envelope=envelope, sr=fps, hop_length=1, start_bpm=110)
+    return float(np.atleast_1d(tempo)[0])
+
+
+def _cut(dance_index: int, name: str, grid: BarGrid, n_frames: int, fps: float, suffix: str) -> list[Segment]:
+    bars = grid.bars
+    start = np.round(bars[:, 0] * fps).astype(int)
+    stop = np.round(bars[:, 1] * fps).astype(int)
+    ok = (start >= 0) & (stop <= n_frames) & (stop - start >= 4)
+    return [Segment(f"{name}:{k}{suffix}", dance_index, int(k), int(start[k]), int(stop[k]),
+                    float(bars[k, 1] - bars[k, 0])) for k in np.flatnonzero(ok)]
+
+
+def _dance_features(dance: Dance, segs: list[Segment], roles: dict[str, int],
+                    bar_climax: np.ndarray | None, bar_rms: np.ndarray | None) -> dict[str, np.ndarray]:
+    motion = dance.motion
+    scale = motion.skeleton.scale()
+    pos = joint_positions(motion)
+    w = intensity(pos, roles, motion.fps, scale)
+    v, dv = link_directions(pos, roles, motion.fps)
+    start = np.array([s.start for s in segs])
+    stop = np.array([s.stop for s in segs])
+    bars = np.array([s.bar for s in segs])
+    csum = np.concatenate([[0.0], np.cumsum(w)])
+    mean_w = (csum[stop] - csum[start]) / (stop - start)
+    out = {"intensity": mean_w, "duration": np.array([s.duration for s in segs]),
+           "entry_dir": v[start], "entry_rate": dv[start], "exit_dir": v[stop - 1], "exit_rate": dv[stop - 1],
+           "shape": np.stack([shape_descriptor(pos[a:b], roles, scale) for a, b in zip(start, stop)])}
+    if bar_climax is not None:
+        out["climax"], out["rms"] = bar_climax[bars], bar_rms[bars]
+    else:
+        out["climax"], out["rms"] = np.full(len(segs), np.nan), np.full(len(segs), np.nan)
+    return out
+
+
+def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: bool = False,
+                  beats_per_bar: int = 4, progress: Progress | None = None, use_cache: bool = True) -> Library:
+    """Import every ``*.bvh`` of ``folder`` (see the module docstring for the format)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise LibraryError(f"{folder}: not a folder")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".bvh")
+    if not files:
+        raise LibraryError(f"{folder}: holds no .bvh files")
+    report = progress or (lambda f, m: None)
+    sidecars = [_sidecar(f) for f in files]
+    key_parts = [LIBRARY_VERSION, json.dumps([bpm, mirror, beats_per_bar]).encode()]
+    for f, (audio, _) in zip(files, sidecars):
+        key_parts += [f.name.encode(), f] + ([audio] if audio else []) + \
+                     ([f.with_suffix(".json")] if f.with_suffix(".json").is_file() else [])
+    key = cache.content_key(*key_parts)
+    cached = cache.cache_dir() / "libraries" / f"{key}.npz"
+    if use_cache and cached.is_file():
+        try:
+            lib = load_library(cached)
+            lib.source = str(folder)
+            report(1.0, "loaded from cache")
+            return lib
+        except LibraryError:
+            pass
+
+    ref: Skeleton | None = None
+    fps = 0.0
+    dances: list[Dance] = []
+    segments: list[Segment] = []
+    parts: list[dict[str, np.ndarray]] = []
+    for n, (f, (audio, meta)) in enumerate(zip(files, sidecars)):
+        report(n / len(files), f"importing {f.name}")
+        try:
+            motion = drop_static_root(read_bvh(f))
+            if ref is None:
+                ref, fps = motion.skeleton, motion.fps
+                roles = find_roles(ref)
+            elif (diff := ref.same_hierarchy(motion.skeleton)) is not None:
+                raise HierarchyMismatch(f"{f}: its hierarchy differs from {files[0].name}'s: {diff}")
+            motion = _on_reference(motion, ref, fps)
+            grid, climax, rms = _dance_grid(f.name, motion, audio, meta, bpm, beats_per_bar)
+        except HierarchyMismatch:
+            raise
+        except ChoreoError as exc:
+            raise LibraryError(str(exc) if str(f) in str(exc) else f"{f}: {exc}") from None
+        variants = [(motion, False)] + ([(mirror_motion(motion), True)] if mirror else [])
+        for variant, mirrored in variants:
+            dance = Dance(f.stem, variant, grid, audio is not None, mirrored, dict(meta.get("tags", {})))
+            segs = _cut(len(dances), f.stem, grid, variant.n_frames, fps, "m" if mirrored else "")
+            if segs:
+                dances.append(dance)
+                segments += segs
+                parts.append(_dance_features(dance, segs, roles, climax, rms))
+    if len(segments) < 2:
+        raise LibraryError(f"{folder}: yields {len(segments)} bar segments; at least 2 are needed")
+    lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder))
+    report(1.0, f"{len(segments)} segments from {len(files)} files")
+    if use_cache:
+        save_library(cached, lib)
+    return lib
+
+
+def _assemble(parts: list[dict[str, np.ndarray]]) -> SegmentFeatures:
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    # Bars without music take their climax from movement energy, the paper's premise being
+    # that the two follow each other; RMS likewise.
+    w_norm = cat["intensity"] / max(cat["intensity"].max(), 1e-12)
+    for k in ("climax", "rms"):
+        missing = np.isnan(cat[k])
+        if missing.any():
+            top = np.nanmax(cat[k]) if (~missing).any() else 1.0
+            cat[k][missing] = w_norm[missing] * top
+    shape = cat["shape"]
+    rng = np.random.default_rng(0)
+    sample = shape[rng.choice(len(shape), size=min(len(shape), 400), replace=False)]
+    d2 = ((sample[:, None] - sample[None]) ** 2).sum(-1)
+    sim_scale = float(np.median(d2[np.triu_indices(len(sample), 1)])) if len(sample) > 1 else 1.0
+    return SegmentFeatures(sim_scale=max(sim_scale, 1e-9), **cat)
+
+
+def save_library(path: str | os.PathLike, lib: Library) -> None:
+    """Write a library file (a NumPy .npz with a JSON header), atomically."""
+    import io
+    sk = lib.skeleton
+    meta = {"version": LIBRARY_VERSION.decode(), "fps": lib.fps, "roles": lib.roles, "source": lib.source,
+            "skeleton": {"names": sk.names, "parents": sk.parents.tolist(), "offsets": sk.offsets.tolist(),
+                         "channels": [list(c) for c in sk.channels],
+                         "end_sites": {str(k): v.tolist() for k, v in sk.end_sites.items()}},
+            "dances": [{"name": d.name, "frames": d.motion.n_frames, "has_music": d.has_music,
+                        "mirrored": d.mirrored, "tags": d.tags, "beats_per_bar": d.grid.beats_per_bar,
+                        "first_downbeat": d.grid.first_downbeat} for d in lib.dances],
+            "segments": [[s.id, s.dance, s.bar, s.start, s.stop, s.duration] for s in lib.segments],
+            "sim_scale": lib.features.sim_scale}
+    arrays = {k: v for k, v in lib.features.__dict__.items() if isinstance(v, np.ndarray)}
+    arrays["rotations"] = np.concatenate([d.motion.rotations for d in lib.dances]).astype(np.float32)
+    arrays["root"] = np.concatenate([d.motion.translations[:, 0] for d in lib.dances])
+    arrays["beats"] = np.concatenate([d.grid.beats for d in lib.dances])
+    arrays["n_beats"] = np.array([len(d.grid.beats) for d in lib.dances])
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_library(path: str | os.PathLike) -> Library:
+    """Read a library file written by ``save_library``."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(arrays.pop("meta").tobytes().decode())
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise LibraryError(f"{path}: not a Choreo Studio library ({exc})") from None
+    if meta.get("version") != LIBRARY_VERSION.decode():
+        raise LibraryError(f"{path}: library format {meta.get('version')} is not {LIBRARY_VERSION.decode()}; rebuild it")
+    s = meta["skeleton"]
+    sk = Skeleton(s["names"], np.array(s["parents"], dtype=int), np.array(s["offsets"]),
+                  [tuple(c) for c in s["channels"]], {int(k): np.array(v) for k, v in s["end_sites"].items()})
+    fps = float(meta["fps"])
+    rotations, root = arrays.pop("rotations").astype(float), arrays.pop("root")
+    beats, n_beats = arrays.pop("beats"), arrays.pop("n_beats")
+    frame_ends = np.cumsum([d["frames"] for d in meta["dances"]])
+    beat_ends = np.cumsum(n_beats)
+    dances = []
+    for i, d in enumerate(meta["dances"]):
+        a, b = (frame_ends[i - 1] if i else 0), frame_ends[i]
+        translations = np.broadcast_to(sk.offsets, (b - a, sk.n_joints, 3)).copy()
+        translations[:, 0] = root[a:b]
+        grid = BarGrid(beats[(beat_ends[i - 1] if i else 0):beat_ends[i]], d["beats_per_bar"], d["first_downbeat"])
+        dances.append(Dance(d["name"], Motion(sk, fps, rotations[a:b], translations), grid,
+                            d["has_music"], d["mirrored"], d["tags"]))
+    segments = [Segment(i, int(dn), int(bar), int(a), int(b), float(du)) for i, dn, bar, a, b, du in meta["segments"]]
+    features = SegmentFeatures(sim_scale=float(meta["sim_scale"]), **arrays)
+    return Library(sk, {k: int(v) for k, v in meta["roles"].items()}, fps, dances, segments, features,
+                   meta.get("source", str(path)))
