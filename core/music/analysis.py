@@ -14,7 +14,7 @@ from .climax import bar_means, climax_curve, roughness
 from .grid import BarGrid, make_grid, nearest_beat, strongest_phase
 
 HOP = 512
-ANALYSIS_VERSION = b"song-analysis-2"
+ANALYSIS_VERSION = b"song-analysis-3"
 SILENCE_RMS = 1e-4
 
 
@@ -76,10 +76,40 @@ def song_features(y: np.ndarray, sr: int, bpm_hint: float | None = None) -> Song
     _, beat_frames = librosa.beat.beat_track(onset_envelope=flux, sr=sr, hop_length=HOP,
                                              start_bpm=bpm_hint or 120.0)
     beat_frames = np.asarray(beat_frames, dtype=int)
-    window = np.clip(beat_frames[:, None] + np.arange(-2, 3), 0, len(low_onset) - 1)
-    accent = low_onset[window].max(axis=1)
     beats = librosa.frames_to_time(beat_frames, sr=sr, hop_length=HOP)
+    beats = extend_beats(beats, frame_times[:n], rms[:n])
+    window = np.clip(librosa.time_to_frames(beats, sr=sr, hop_length=HOP)[:, None] + np.arange(-2, 3),
+                     0, len(low_onset) - 1)
+    accent = low_onset[window].max(axis=1)
     return SongFeatures(frame_times[:n], rms[:n], climax, beats, accent, duration)
+
+
+def extend_beats(beats: np.ndarray, frame_times: np.ndarray, rms: np.ndarray) -> np.ndarray:
+    """Continue the beat grid at its period towards both ends while the music sounds.
+
+    librosa drops weak beats at the edges, which would turn a song's first bar
+    into a pickup; extrapolated beats are kept where the RMS is at least a tenth
+    of its median.
+    """
+    if len(beats) < 2:
+        return beats
+    period = float(np.median(np.diff(beats)))
+    level = 0.1 * np.median(rms)
+
+    def sounding(t: float) -> bool:
+        return bool(np.interp(t, frame_times, rms) >= level)
+
+    head = []
+    t = beats[0] - period
+    while t >= -0.05 * period and sounding(max(t, 0.0)):
+        head.append(max(t, 0.0))
+        t -= period
+    tail = []
+    t = beats[-1] + period
+    while t <= frame_times[-1] and sounding(t):
+        tail.append(t)
+        t += period
+    return np.concatenate([head[::-1], beats, tail])
 
 
 def bar_analysis(path: str, features: SongFeatures, grid: BarGrid) -> SongAnalysis:
