@@ -1,0 +1,97 @@
+"""Measurements of a dance: beat metrics, seam quality, foot skating, diversity.
+
+- kinematic beats: local minima of the mean joint speed smoothed over 0.1 s
+  (a minimum must be the lowest within 0.1 s either side) - see
+  ``core.motion.features.kinematic_beats``;
+- Beat Coverage = kinematic beats / music beats; Beat Hit Rate = kinematic beats
+  within ``tolerance`` (0.1 s) of a music beat / kinematic beats (after Lee et al. 2019);
+- Beat Alignment Score (AIST++): mean over kinematic beats of exp(-d^2 / (2 sigma^2)),
+  d the distance to the nearest music beat, sigma = 0.1 s;
+- seam quality: mean joint acceleration and largest per-frame position step at
+  segment seams, divided by the same inside segments (1 means seamless);
+- foot skating: mean horizontal speed of a foot while it is in ground contact
+  (lower than 3 % of the skeleton's scale above the floor), in scales per second;
+- diversity: mean pairwise distance of motion feature vectors across dances.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .motion.features import kinematic_beats
+from .motion.kinematics import joint_positions
+from .motion.skeleton import Motion
+
+TOLERANCE = 0.1
+SIGMA = 0.1
+CONTACT_HEIGHT = 0.03
+
+
+def _nearest(times: np.ndarray, beats: np.ndarray) -> np.ndarray:
+    if len(beats) == 0:
+        return np.full(len(times), np.inf)
+    return np.abs(times[:, None] - beats[None, :]).min(axis=1)
+
+
+def beat_metrics(kin_beats: np.ndarray, music_beats: np.ndarray, tolerance: float = TOLERANCE,
+                 sigma: float = SIGMA) -> dict[str, float]:
+    """Coverage, hit rate and alignment score of kinematic beat times against music beat times (s)."""
+    d = _nearest(np.asarray(kin_beats, float), np.asarray(music_beats, float))
+    n_kin, n_music = len(kin_beats), len(music_beats)
+    return {"beat_coverage": n_kin / n_music if n_music else 0.0,
+            "beat_hit_rate": float((d <= tolerance).mean()) if n_kin else 0.0,
+            "beat_alignment_score": float(np.exp(-d ** 2 / (2 * sigma ** 2)).mean()) if n_kin else 0.0}
+
+
+def foot_skating(motion: Motion, roles: dict[str, int], per_frame: bool = False):
+    """Mean horizontal foot speed in contact, scales/s (``per_frame``: the [T] curve, 0 without contact)."""
+    scale = motion.skeleton.scale()
+    feet = joint_positions(motion)[:, [roles["left_foot"], roles["right_foot"]]]
+    toes = joint_positions(motion)[:, [roles["left_toe"], roles["right_toe"]]]
+    low = np.minimum(feet[..., 1], toes[..., 1])
+    contact = low < low.min() + CONTACT_HEIGHT * scale
+    speed = np.linalg.norm(np.gradient(feet[..., [0, 2]], axis=0), axis=-1) * motion.fps / scale
+    curve = np.where(contact, speed, 0.0).sum(axis=1) / np.maximum(contact.sum(axis=1), 1)
+    if per_frame:
+        return curve
+    return float(speed[contact].mean()) if contact.any() else 0.0
+
+
+def seam_quality(motion: Motion, seams: np.ndarray) -> dict[str, float]:
+    """Joint acceleration and position steps at seams relative to inside segments."""
+    pos = joint_positions(motion)
+    scale = motion.skeleton.scale()
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean(axis=1) / scale  # [T-1]
+    acc = np.linalg.norm(np.diff(pos, 2, axis=0), axis=-1).mean(axis=1) / scale  # [T-2]
+    seams = np.asarray(seams, int)
+    seams = seams[(seams >= 2) & (seams < motion.n_frames - 1)]
+    if len(seams) == 0:
+        return {"seam_acceleration_ratio": 1.0, "seam_jump_ratio": 1.0}
+    near = np.zeros(len(acc), bool)
+    near[np.clip(np.concatenate([seams - 2, seams - 1]), 0, len(acc) - 1)] = True
+    jumps = np.zeros(len(step), bool)
+    jumps[seams - 1] = True
+    return {"seam_acceleration_ratio": float(acc[near].mean() / max(acc[~near].mean(), 1e-12)),
+            "seam_jump_ratio": float(step[jumps].max() / max(np.percentile(step[~jumps], 99), 1e-12))}
+
+
+def diversity(features: np.ndarray) -> float:
+    """Mean pairwise Euclidean distance of feature vectors [N, D]."""
+    n = len(features)
+    if n < 2:
+        return 0.0
+    d = np.linalg.norm(features[:, None] - features[None, :], axis=-1)
+    return float(d[np.triu_indices(n, 1)].mean())
+
+
+def evaluate(motion: Motion, roles: dict[str, int], music_beats: np.ndarray,
+             seams: np.ndarray | None = None) -> dict[str, float]:
+    """All single-dance metrics of ``motion`` against ``music_beats`` (s)."""
+    pos = joint_positions(motion)
+    kin = kinematic_beats(pos, motion.fps, motion.skeleton.scale()) / motion.fps
+    inside = music_beats[(music_beats >= 0) & (music_beats <= motion.duration)]
+    out = {"kinematic_beats": int(len(kin)), "music_beats": int(len(inside))}
+    out.update(beat_metrics(kin, inside))
+    out["foot_skating"] = foot_skating(motion, roles)
+    if seams is not None:
+        out.update(seam_quality(motion, seams))
+    return out

@@ -1,0 +1,59 @@
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+# every test run gets its own cache, so nothing leaks in from earlier runs
+os.environ.setdefault("CHOREO_CACHE", tempfile.mkdtemp(prefix="choreo-test-cache-"))
+
+SHARED_BVH = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bvh"
+SR = 22050
+
+
+def shared_files():
+    return sorted(SHARED_BVH.glob("*/*.bvh")) if SHARED_BVH.is_dir() else []
+
+
+@pytest.fixture
+def shared_bvh_dir():
+    if not SHARED_BVH.is_dir():
+        pytest.skip("../shared/data/bvh is not present")
+    return SHARED_BVH
+
+
+def click_track(bpm: float = 120.0, seconds: float = 16.0, beats_per_bar: int = 4, pickup: int = 0,
+                sr: int = SR) -> np.ndarray:
+    """Kicks on every beat, louder on each bar's first beat; ``pickup`` beats come before bar 0."""
+    y = np.zeros(int(seconds * sr))
+    t = np.arange(int(0.12 * sr)) / sr
+    kick = np.sin(2 * np.pi * (60 + 80 * np.exp(-t * 40)) * t) * np.exp(-t * 30)
+    for i, b in enumerate(np.arange(0.0, seconds - 0.2, 60.0 / bpm)):
+        start = int(b * sr)
+        y[start:start + len(kick)] += kick * (1.0 if (i - pickup) % beats_per_bar == 0 else 0.35)
+    return (0.8 * y / np.abs(y).max()).astype(np.float32)
+
+
+@pytest.fixture
+def write_click(tmp_path):
+    import soundfile as sf
+
+    def write(name="click.wav", **kw):
+        path = tmp_path / name
+        sf.write(str(path), click_track(**kw), SR)
+        return path
+    return write
+
+
+@pytest.fixture(scope="session")
+def demo_library():
+    from core.library import load_library
+    from resources.demo import demo_library_path
+    return load_library(demo_library_path())
+
+
+@pytest.fixture(scope="session")
+def demo_song_path():
+    from resources.demo import demo_song
+    return demo_song()

@@ -1,0 +1,90 @@
+"""The exact fill with pins (eq. 5-9)."""
+import itertools
+
+import numpy as np
+import pytest
+
+from core.errors import LibraryError
+from core.fill import STRETCH_MAX, Filler, connect_costs
+
+
+def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5):
+    """A filler over the first segments of a library, for brute force."""
+    rng = np.random.default_rng(seed)
+    f = Filler(lib, rng.random(n_bars), np.full(n_bars, float(np.median(lib.features.duration))), beta=beta)
+    keep = np.arange(n_segments)
+    f.node = f.node[:, keep]
+    f.edge = f.edge[np.ix_(keep, keep)]
+    f.connect = f.connect[np.ix_(keep, keep)]
+    f.music, f.stretch, f.fits = f.music[:, keep], f.stretch[:, keep], f.fits[:, keep]
+    f.factor = f.factor[:, keep]
+    return f
+
+
+def brute_force(f, pins):
+    K, M = f.node.shape
+    best = np.inf
+    for combo in itertools.product(range(M), repeat=K):
+        if any(combo[q] != m for q, m in pins.items()):
+            continue
+        cost = f.plan_of(np.array(combo), set(pins)).total_cost
+        best = min(best, cost)
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("pins", [{}, {1: 3}, {0: 2, 3: 2}, {1: 4, 2: 5}])
+def test_fill_is_as_cheap_as_brute_force(demo_library, seed, pins):
+    f = small_filler(demo_library, seed=seed)
+    plan = f.solve(pins)
+    assert plan.total_cost == pytest.approx(brute_force(f, pins), rel=1e-5)
+    assert all(plan.placements[q].segment == m and plan.placements[q].pinned for q, m in pins.items())
+
+
+def test_total_cost_is_the_sum_of_the_reported_terms(demo_library):
+    f = small_filler(demo_library)
+    plan = f.solve({})
+    terms = sum(f.beta * p.connect + (1 - f.beta) * p.music + f.stretch_weight * p.stretch for p in plan.placements)
+    assert plan.total_cost == pytest.approx(terms)
+
+
+def test_no_segment_fills_two_consecutive_bars(demo_library, demo_song_path):
+    from core.music.analysis import analyze_song
+    song = analyze_song(demo_song_path)
+    bars = song.grid.bars
+    f = Filler(demo_library, song.bar_climax, bars[:, 1] - bars[:, 0])
+    seg = f.solve({}).segments
+    assert len(seg) == song.n_bars and np.all(seg[1:] != seg[:-1])
+
+
+def test_changing_one_pin_resolves_only_the_runs_beside_it(demo_library):
+    K = 12
+    f = Filler(demo_library, np.linspace(0, 1, K), np.full(K, float(np.median(demo_library.features.duration))))
+    f.solve({3: 0, 7: 1})
+    solved = set(f._runs)
+    f.solve({3: 0, 7: 2})
+    new = set(f._runs) - solved
+    assert {(a, b) for a, b, _, _ in new} == {(4, 7), (8, 12)}
+
+
+def test_connect_cost_is_lowest_for_the_natural_continuation(demo_library):
+    c = connect_costs(demo_library.features)
+    segs = demo_library.segments
+    nxt = [(i, i + 1) for i in range(len(segs) - 1)
+           if segs[i + 1].dance == segs[i].dance and segs[i + 1].start == segs[i].stop]
+    natural = np.array([c[a, b] for a, b in nxt])
+    assert np.median(natural) < np.median(c)
+
+
+def test_a_library_without_segments_near_the_tempo_is_too_small(demo_library):
+    too_long = np.full(4, demo_library.features.duration.max() * STRETCH_MAX * 1.5)
+    with pytest.raises(LibraryError, match="too small"):
+        Filler(demo_library, np.zeros(4), too_long)
+
+
+def test_bars_outside_the_stretch_range_take_no_free_segment(demo_library):
+    K = 6
+    d = demo_library.features.duration
+    f = Filler(demo_library, np.zeros(K), np.full(K, float(np.median(d))))
+    plan = f.solve({})
+    assert all(0.5 <= p.stretch_factor <= 2.0 for p in plan.placements)

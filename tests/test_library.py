@@ -1,0 +1,109 @@
+"""Importing dance folders into bar segments."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from core.errors import HierarchyMismatch, LibraryError
+from core.library import build_library, load_library, mirror_motion, save_library
+from core.motion.bvh import read_bvh, write_bvh
+from core.motion.kinematics import joint_positions
+from resources.demo import demo_library_folder
+
+
+def test_demo_library_is_big_enough_and_humanoid(demo_library):
+    assert len(demo_library) >= 150
+    assert len({d.name for d in demo_library.dances}) >= 8
+    assert {"pelvis", "head", "left_hand", "right_foot"} <= set(demo_library.roles)
+    ids = [s.id for s in demo_library.segments]
+    assert len(set(ids)) == len(ids) and ids[0].count(":") == 1
+
+
+def test_segments_are_cut_at_the_music_bars(demo_library):
+    dance = demo_library.dances[0]  # 92 bpm: a bar of 4 beats lasts 2.61 s
+    segs = [s for s in demo_library.segments if s.dance == 0]
+    assert np.median([s.duration for s in segs]) == pytest.approx(4 * 60 / 92, rel=0.02)
+    assert all(abs((s.stop - s.start) / dance.motion.fps - s.duration) < 2 / dance.motion.fps for s in segs)
+
+
+def test_louder_music_comes_with_more_energetic_moves(demo_library):
+    f = demo_library.features
+    assert np.corrcoef(f.rms, f.intensity)[0, 1] > 0.3
+
+
+def test_library_file_roundtrip(demo_library, tmp_path):
+    path = tmp_path / "lib.choreolib"
+    save_library(path, demo_library)
+    again = load_library(path)
+    assert [s.id for s in again.segments] == [s.id for s in demo_library.segments]
+    assert np.allclose(again.features.shape, demo_library.features.shape)
+    assert np.allclose(joint_positions(again.clip(5)), joint_positions(demo_library.clip(5)), atol=1e-3)
+
+
+def test_a_different_hierarchy_is_rejected_with_the_difference(tmp_path, shared_bvh_dir):
+    shutil.copy(shared_bvh_dir / "perfume" / "A_test.bvh", tmp_path / "a.bvh")
+    shutil.copy(shared_bvh_dir / "bandai" / "dataset-1_walk_happy_001.bvh", tmp_path / "b.bvh")
+    with pytest.raises(HierarchyMismatch, match="b.bvh.*joints"):
+        build_library(tmp_path, bpm=120)
+
+
+def test_dances_without_music_use_the_given_tempo(tmp_path, shared_bvh_dir):
+    for name in ("A_test", "B_test"):
+        shutil.copy(shared_bvh_dir / "perfume" / f"{name}.bvh", tmp_path / f"{name}.bvh")
+    (tmp_path / "B_test.json").write_text(json.dumps({"bpm": 60}))
+    lib = build_library(tmp_path, bpm=120)
+    durations = {lib.dances[s.dance].name: s.duration for s in lib.segments}
+    assert durations["A_test"] == pytest.approx(2.0) and durations["B_test"] == pytest.approx(4.0)
+    # performers of different size play on the first dance's skeleton
+    assert all(d.motion.skeleton is lib.skeleton for d in lib.dances)
+
+
+def test_dances_of_other_performers_keep_their_rotations_on_the_reference(tmp_path, shared_bvh_dir):
+    shutil.copy(shared_bvh_dir / "perfume" / "A_test.bvh", tmp_path / "A.bvh")
+    shutil.copy(shared_bvh_dir / "perfume" / "B_test.bvh", tmp_path / "B.bvh")
+    lib = build_library(tmp_path, bpm=120)
+    original = read_bvh(tmp_path / "B.bvh")
+    assert np.allclose(np.abs(lib.dances[1].motion.rotations[:, 1:]), np.abs(original.rotations[:, 1:]))
+
+
+def test_mirroring_doubles_the_library_and_swaps_sides(demo_library, tmp_path):
+    folder = demo_library_folder()
+    for p in sorted(folder.glob("demo_0[01]*")):
+        shutil.copy(p, tmp_path / p.name)
+    plain = build_library(tmp_path)
+    mirrored = build_library(tmp_path, mirror=True)
+    assert len(mirrored) == 2 * len(plain)
+    assert any(s.id.endswith("m") for s in mirrored.segments)
+    m = plain.dances[0].motion
+    pos, mpos = joint_positions(m), joint_positions(mirror_motion(m))
+    lh, rh = plain.roles["left_hand"], plain.roles["right_hand"]
+    assert np.allclose(mpos[:, rh] * [-1, 1, 1], pos[:, lh], atol=1e-6)
+
+
+def test_every_dance_stands_on_the_ground(demo_library):
+    feet = [demo_library.roles[k] for k in ("left_toe", "right_toe", "left_foot", "right_foot")]
+    for d in demo_library.dances:
+        low = joint_positions(d.motion)[:, feet, 1].min(axis=1)
+        assert abs(np.percentile(low, 2)) < 1e-6
+
+
+def test_folder_without_bvh_is_an_error(tmp_path):
+    with pytest.raises(LibraryError, match="no .bvh"):
+        build_library(tmp_path)
+
+
+def test_a_bad_file_in_the_folder_is_named(tmp_path, demo_library):
+    write_bvh(tmp_path / "good.bvh", demo_library.dances[0].motion)
+    (tmp_path / "zz_bad.bvh").write_text("HIERARCHY\nROOT x\n{")
+    with pytest.raises(LibraryError, match="zz_bad.bvh"):
+        build_library(tmp_path, bpm=100)
+
+
+def test_rebuilding_an_unchanged_folder_comes_from_the_cache(tmp_path, demo_library):
+    write_bvh(tmp_path / "one.bvh", demo_library.dances[0].motion)
+    first = build_library(tmp_path, bpm=100)
+    messages = []
+    second = build_library(tmp_path, bpm=100, progress=lambda f, m: messages.append(m))
+    assert messages == ["loaded from cache"]
+    assert [s.id for s in second.segments] == [s.id for s in first.segments]
