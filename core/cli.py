@@ -95,11 +95,11 @@ def cmd_search(args) -> None:
     song, lib = _song(args), _load_lib(args.library)
     if not 0 <= args.bar < song.n_bars:
         raise ChoreoError(f"bar {args.bar}: the song has bars 0-{song.n_bars - 1}")
-    from .fill import Filler
-    bars = song.grid.bars
-    fits = Filler(lib, song.bar_climax, bars[:, 1] - bars[:, 0], connect=np.zeros((len(lib), len(lib)))).fits
+    from .fill import fits_stretch, stretch_factors
+    bar = song.grid.bars[args.bar]
+    fits = fits_stretch(stretch_factors([bar[1] - bar[0]], lib.features.duration))[0]
     result = search_round(lib, relevance(song.bar_rms, args.bar, lib), [lib.index(i) for i in args.shown],
-                          [lib.index(i) for i in args.like], args.round, args.count, args.rho, fits[args.bar])
+                          [lib.index(i) for i in args.like], args.round, args.count, args.rho, fits)
     data = {"bar": args.bar, "round": result.round, "tau": result.tau, "diversity": result.diversity,
             "candidates": [{"id": lib.segments[m].id, "score": s} for m, s in zip(result.candidates, result.scores)]}
     text = [f"bar {args.bar}, round {result.round} (tau {result.tau:.3f}), diversity {result.diversity:.3f}"]

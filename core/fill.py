@@ -43,22 +43,41 @@ def _unit(a: np.ndarray) -> np.ndarray:
     return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-12)
 
 
-def connect_costs(f: SegmentFeatures, chunk: int = 256) -> np.ndarray:
-    """C_connect [M, M] (float32), row A (from), column B (to)."""
-    g = LINK_WEIGHTS[None, :, None]
-    exit_dir, entry_dir = _unit(f.exit_dir), _unit(f.entry_dir)
-    exit_rate, entry_rate = _unit(f.exit_rate), _unit(f.entry_rate)
-    M = len(exit_dir)
-    s_pose = (exit_dir * g).reshape(M, -1) @ entry_dir.reshape(M, -1).T
+def connect_costs(f: SegmentFeatures, chunk: int = 2048) -> np.ndarray:
+    """C_connect [M, M] (float32), row A (from), column B (to).
+
+    Per link, every dot product with h(v(j^B) - v(i^A)) expands into matrix
+    products (e.g. (e_B - x_A) . r_A = e_B . r_A - x_A . r_A), so no [M, M, L, 3]
+    array is ever formed.
+    """
+    M = len(f.exit_dir)
+    X, E = _unit(f.exit_dir).astype(np.float32), _unit(f.entry_dir).astype(np.float32)
+    RA, RB = _unit(f.exit_rate).astype(np.float32), _unit(f.entry_rate).astype(np.float32)
+    g = LINK_WEIGHTS.astype(np.float32)
     out = np.empty((M, M), dtype=np.float32)
-    for a in range(0, M, chunk):
-        b = slice(a, min(a + chunk, M))
-        step = _unit(entry_dir[None, :] - exit_dir[b, None])  # [a, M, L, 3]
-        out_going = np.maximum((step * exit_rate[b, None]).sum(-1), 0)
-        in_coming = np.maximum((step * entry_rate[None, :]).sum(-1), 0)
-        s_move = (out_going * in_coming) @ LINK_WEIGHTS
-        out[b] = 1.0 / np.maximum(s_pose[b] + s_move, EPS) ** 2
+    for a0 in range(0, M, chunk):
+        a = slice(a0, min(a0 + chunk, M))
+        s = np.zeros((a.stop - a.start, M), dtype=np.float32)
+        for l in range(X.shape[1]):
+            x, e, ra, rb = X[a, l], E[:, l], RA[a, l], RB[:, l]
+            xe = x @ e.T
+            s += g[l] * xe  # S_pose
+            n2 = (x * x).sum(1)[:, None] + (e * e).sum(1)[None, :] - 2 * xe
+            inv = np.where(n2 > 1e-6, 1.0 / np.sqrt(np.maximum(n2, 1e-12)), 0.0).astype(np.float32)
+            out_going = (ra @ e.T - (x * ra).sum(1)[:, None]) * inv
+            in_coming = ((e * rb).sum(1)[None, :] - x @ rb.T) * inv
+            s += g[l] * np.maximum(out_going, 0) * np.maximum(in_coming, 0)  # S_move
+        out[a] = 1.0 / np.maximum(s, EPS) ** 2
     return out
+
+
+def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
+    """[K, M] time-stretch factor of segment m resized to bar q."""
+    return np.asarray(bar_durations)[:, None] / np.asarray(segment_durations)[None, :]
+
+
+def fits_stretch(factor: np.ndarray) -> np.ndarray:
+    return (factor >= STRETCH_MIN) & (factor <= STRETCH_MAX)
 
 
 @dataclass(frozen=True)
@@ -117,13 +136,14 @@ class Filler:
             self.connect = connect_costs(self.lib.features)
         f = self.lib.features
         self.music = np.abs(self.bar_climax[:, None] - f.climax[None, :])  # [K, M]
-        self.factor = self.bar_durations[:, None] / f.duration[None, :]
+        self.factor = stretch_factors(self.bar_durations, f.duration)
         self.stretch = np.abs(np.log2(self.factor))
-        self.fits = (self.factor >= STRETCH_MIN) & (self.factor <= STRETCH_MAX)
+        self.fits = fits_stretch(self.factor)
         node = (1 - self.beta) * self.music + self.stretch_weight * self.stretch
         self.node = np.where(self.fits, node, np.inf).astype(np.float32)
         self.edge = (self.beta * self.connect).astype(np.float32)
         np.fill_diagonal(self.edge, np.inf)
+        self.edge_t = np.ascontiguousarray(self.edge.T)
         empty = np.flatnonzero(self.fits.sum(axis=1) < 2)
         if len(empty):
             q = int(empty[0])
@@ -143,11 +163,14 @@ class Filler:
             return self._runs[key]
         cost = self.node[a] + (self.edge[left] if left is not None else 0)
         back = []
+        total = np.empty_like(self.edge_t)
+        cols = np.arange(self.edge_t.shape[0])
         for q in range(a + 1, b):
-            total = cost[:, None] + self.edge
-            arg = np.argmin(total, axis=0)
+            # total[B, A]: reaching B from A; rows are contiguous, so the reduction over A is fast
+            np.add(self.edge_t, cost[None, :], out=total)
+            arg = np.argmin(total, axis=1)
             back.append(arg)
-            cost = total[arg, np.arange(len(arg))] + self.node[q]
+            cost = total[cols, arg] + self.node[q]
         if right is not None:
             cost = cost + self.edge[:, right]
         last = int(np.argmin(cost))

@@ -15,6 +15,7 @@ def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5):
     keep = np.arange(n_segments)
     f.node = f.node[:, keep]
     f.edge = f.edge[np.ix_(keep, keep)]
+    f.edge_t = np.ascontiguousarray(f.edge.T)
     f.connect = f.connect[np.ix_(keep, keep)]
     f.music, f.stretch, f.fits = f.music[:, keep], f.stretch[:, keep], f.fits[:, keep]
     f.factor = f.factor[:, keep]
@@ -65,6 +66,20 @@ def test_changing_one_pin_resolves_only_the_runs_beside_it(demo_library):
     f.solve({3: 0, 7: 2})
     new = set(f._runs) - solved
     assert {(a, b) for a, b, _, _ in new} == {(4, 7), (8, 12)}
+
+
+def test_connect_cost_follows_equations_7_to_9(demo_library):
+    f = demo_library.features
+    c = connect_costs(f)
+    h = lambda v: v / np.linalg.norm(v, axis=-1, keepdims=True) if np.linalg.norm(v) > 1e-9 else 0 * v
+    from core.motion.features import LINK_WEIGHTS as gamma
+    for a, b in [(0, 1), (5, 90), (120, 7), (33, 34)]:
+        s_pose = sum(gamma[l] * h(f.exit_dir[a, l]) @ h(f.entry_dir[b, l]) for l in range(len(gamma)))
+        s_move = 0.0
+        for l in range(len(gamma)):
+            step = h(f.entry_dir[b, l] - f.exit_dir[a, l])
+            s_move += gamma[l] * max(step @ h(f.exit_rate[a, l]), 0) * max(step @ h(f.entry_rate[b, l]), 0)
+        assert c[a, b] == pytest.approx(1 / max(s_pose + s_move, 0.05) ** 2, rel=1e-3)
 
 
 def test_connect_cost_is_lowest_for_the_natural_continuation(demo_library):

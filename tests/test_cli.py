@@ -1,0 +1,70 @@
+"""The ``choreo`` command line, run as a user runs it."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from core.motion.bvh import read_bvh
+
+
+def choreo(*args, check=True):
+    proc = subprocess.run([sys.executable, "-m", "core.cli", *map(str, args)], capture_output=True, text=True)
+    if check and proc.returncode != 0:
+        raise AssertionError(proc.stderr)
+    return proc
+
+
+@pytest.fixture(scope="module")
+def demo_lib_file():
+    from resources.demo import demo_library_path
+    return demo_library_path()
+
+
+def test_analyze_prints_tempo_beats_and_bars_as_json(write_click):
+    out = json.loads(choreo("analyze", write_click(bpm=120.0, seconds=12.0), "--json").stdout)
+    assert out["tempo"] == pytest.approx(120, rel=0.01)
+    assert len(out["bars"]) >= 4 and {"index", "start", "end", "climax", "rms"} <= set(out["bars"][0])
+
+
+def test_generate_with_pins_writes_bvh_and_plan(demo_song_path, demo_lib_file, tmp_path):
+    info = json.loads(choreo("library", "info", demo_lib_file, "--json").stdout)
+    seg = info["segments"][10]["id"]
+    out, plan = tmp_path / "dance.bvh", tmp_path / "plan.json"
+    choreo("generate", demo_song_path, "--library", demo_lib_file, "--out", out, "--pin", f"3={seg}",
+           "--plan-json", plan, "--beta", "0.6")
+    data = json.loads(plan.read_text())
+    assert data["bars"][3]["segment"] == seg and data["bars"][3]["pinned"]
+    assert all(b["segment"] for b in data["bars"]) and data["beta"] == 0.6
+    assert {"connect", "music", "stretch"} <= set(data["bars"][1]["cost"])
+    motion = read_bvh(out)
+    assert motion.duration >= data["bars"][-1]["end"] - 1 / motion.fps
+
+
+def test_search_shows_new_candidates_for_each_round(demo_song_path, demo_lib_file):
+    first = json.loads(choreo("search", demo_song_path, "--library", demo_lib_file, "--bar", 2, "--json").stdout)
+    ids = [c["id"] for c in first["candidates"]]
+    second = json.loads(choreo("search", demo_song_path, "--library", demo_lib_file, "--bar", 2, "--round", 1,
+                               "--shown", *ids, "--like", ids[0], "--json").stdout)
+    assert len(ids) == 6 and not {c["id"] for c in second["candidates"]} & set(ids)
+    assert second["tau"] == pytest.approx(0.95)
+
+
+def test_library_build_and_info(tmp_path, demo_library):
+    from core.motion.bvh import write_bvh
+    folder = tmp_path / "dances"
+    write_bvh(folder / "one.bvh", demo_library.dances[0].motion)
+    choreo("library", "build", folder, "--out", tmp_path / "lib.choreolib", "--bpm", 92)
+    info = json.loads(choreo("library", "info", tmp_path / "lib.choreolib", "--json").stdout)
+    assert info["segments"][0]["id"] == "one:0" and info["dances"][0]["tempo"] == pytest.approx(92)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["analyze", "missing.wav"], "no such file"),
+    (["generate", "missing.wav", "--out", "x.bvh"], "missing.wav"),
+    (["library", "info", "nothing.choreolib"], "nothing.choreolib"),
+])
+def test_bad_input_exits_non_zero_with_one_line(args, message, tmp_path):
+    proc = choreo(*args, check=False)
+    assert proc.returncode == 1
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

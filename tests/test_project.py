@@ -1,0 +1,111 @@
+"""The Project document: commands, undo/redo, files."""
+import json
+
+import pytest
+
+from core.project import Project, ProjectError, clear_pins, set_grid, set_parameters, set_pin, toggle_like
+
+
+@pytest.fixture
+def project(demo_song_path, demo_library):
+    p = Project(song_path=str(demo_song_path))
+    p._library = demo_library
+    return p
+
+
+def test_generate_keeps_pins_and_fills_every_other_bar(project):
+    seg = project.library.segments[7].id
+    project.history.push(set_pin(project, 2, seg))
+    plan = project.generate()
+    assert plan.placements[2].segment_id == seg and plan.placements[2].pinned
+    assert len(plan.placements) == project.song.n_bars
+    assert sum(p.pinned for p in plan.placements) == 1
+
+
+def test_undo_and_redo_restore_pins_likes_and_parameters(project):
+    seg = project.library.segments[3].id
+    project.history.push(set_pin(project, 1, seg))
+    project.history.push(toggle_like(project, 1, seg))
+    project.history.push(set_parameters(project, beta=0.8))
+    assert project.pins == {1: seg} and project.likes == {1: [seg]} and project.beta == 0.8
+    assert project.history.undo() and project.beta == 0.5
+    assert project.history.undo() and project.likes == {}
+    assert project.history.undo() and project.pins == {}
+    assert not project.history.undo()
+    assert project.history.redo() and project.pins == {1: seg}
+    project.history.push(clear_pins(project))
+    assert project.pins == {} and not project.history.redo()
+
+
+def test_views_hear_about_every_change(project):
+    events = []
+    project.subscribe(events.append)
+    project.history.push(set_grid(project, beats_per_bar=3))
+    project.history.undo()
+    assert events == ["grid", "grid"]
+
+
+def test_grid_correction_changes_the_bars(project):
+    four = project.song.n_bars
+    project.history.push(set_grid(project, beats_per_bar=3))
+    assert project.song.grid.beats_per_bar == 3 and project.song.n_bars > four
+    project.history.push(set_grid(project, tempo_factor=2.0))
+    assert project.song.grid.tempo == pytest.approx(2 * 118, rel=0.02)
+
+
+def test_search_rounds_advance_and_remember_what_was_shown(project):
+    first = project.search(4)
+    second = project.search(4)
+    assert project.feedback[4]["round"] == 2
+    assert not set(first.candidates) & set(second.candidates)
+    assert len(project.feedback[4]["shown"]) == 12
+
+
+def test_save_and_load_give_the_same_document(project, tmp_path):
+    seg = project.library.segments[5].id
+    project.history.push(set_pin(project, 0, seg))
+    project.history.push(toggle_like(project, 3, seg))
+    project.search(3)
+    project.generate()
+    path = tmp_path / "song.choreo"
+    project.save(path)
+    again = Project.load(path)
+    again._library = project.library
+    assert again.to_json() == project.to_json()
+    assert [p.segment_id for p in again.restore_plan().placements] == project.plan_ids
+
+
+def test_saving_never_leaves_a_partial_file(project, tmp_path, monkeypatch):
+    path = tmp_path / "song.choreo"
+    project.save(path)
+    before = path.read_text()
+    monkeypatch.setattr(json, "dumps", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("disk full")))
+    with pytest.raises(RuntimeError):
+        project.save(path)
+    assert path.read_text() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["song.choreo"]
+
+
+def test_a_moved_song_is_found_beside_the_project(project, tmp_path):
+    import shutil
+    song = tmp_path / "a" / "song.wav"
+    song.parent.mkdir()
+    shutil.copy(project.song_path, song)
+    project.song_path = str(song)
+    project.save(tmp_path / "a" / "p.choreo")
+    shutil.move(tmp_path / "a", tmp_path / "b")
+    moved = Project.load(tmp_path / "b" / "p.choreo")
+    assert moved.song_path == str(tmp_path / "b" / "song.wav") and not moved.missing_files()
+
+
+def test_not_a_project_is_a_clear_error(tmp_path):
+    bad = tmp_path / "x.choreo"
+    bad.write_text("[1, 2]")
+    with pytest.raises(ProjectError, match="x.choreo"):
+        Project.load(bad)
+
+
+def test_pinning_an_unknown_segment_is_refused(project):
+    from core.errors import LibraryError
+    with pytest.raises(LibraryError, match="nope"):
+        set_pin(project, 0, "nope")
