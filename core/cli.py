@@ -125,7 +125,7 @@ def cmd_generate(args) -> None:
     filler = _filler(args, song, lib)
     plan = filler.solve(_parse_pins(args.pin, lib))
     bars = song.grid.bars
-    dance, _ = assemble(lib, plan.segments, bars, fps=args.fps, duration=song.features.duration)
+    dance, seams = assemble(lib, plan.segments, bars, fps=args.fps, duration=song.features.duration)
     notes = write_bvh(args.out, dance)
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
@@ -136,6 +136,32 @@ def cmd_generate(args) -> None:
     pinned = sum(p.pinned for p in plan.placements)
     print(f"{args.out}: {song.n_bars} bars ({pinned} pinned), {dance.n_frames} frames at {dance.fps:g} fps, "
           f"total cost {plan.total_cost:.4f}")
+    from .quality import evaluate
+    print(_metrics_text(evaluate(dance, lib.roles, song.grid.beats, seams)))
+
+
+def _metrics_text(metrics: dict) -> str:
+    return "\n".join(f"  {k.replace('_', ' ')}: {v:.4f}" if isinstance(v, float) else f"  {k.replace('_', ' ')}: {v}"
+                     for k, v in metrics.items())
+
+
+def cmd_evaluate(args) -> None:
+    from .motion.bvh import read_bvh
+    from .motion.kinematics import drop_static_root
+    from .motion.roles import find_roles
+    from .quality import evaluate
+    motion = drop_static_root(read_bvh(args.dance))
+    roles = find_roles(motion.skeleton)
+    song = _song(args.__class__(song=args.audio, beats_per_bar=args.beats_per_bar, bpm=None))
+    seams = None
+    if args.plan:
+        try:
+            bars = json.loads(Path(args.plan).read_text())["bars"]
+            seams = np.ceil(np.array([b["start"] for b in bars[1:]]) * motion.fps - 1e-9).astype(int)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ChoreoError(f"{args.plan}: not a plan JSON ({exc})") from None
+    metrics = evaluate(motion, roles, song.grid.beats, seams)
+    _emit(args, metrics, f"{args.dance} against {args.audio}:\n" + _metrics_text(metrics))
 
 
 def cmd_demo(args) -> None:
@@ -197,6 +223,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--fps", type=float, help="frame rate of the BVH (default: the library's)")
     g.add_argument("--plan-json")
     g.set_defaults(fn=cmd_generate)
+
+    e = sub.add_parser("evaluate", help="beat, seam and foot-skating metrics of a dance")
+    e.add_argument("dance")
+    e.add_argument("--audio", required=True)
+    e.add_argument("--beats-per-bar", type=int, default=4)
+    e.add_argument("--plan", help="the plan JSON of the dance, to measure its seams")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(fn=cmd_evaluate)
 
     d = sub.add_parser("demo", help="make a dance from the built-in demo song and library")
     d.add_argument("--out", default="out/demo_dance.bvh")

@@ -1,8 +1,8 @@
 """Measurements of a dance: beat metrics, seam quality, foot skating, diversity.
 
-- kinematic beats: local minima of the mean joint speed smoothed over 0.1 s
-  (a minimum must be the lowest within 0.1 s either side) - see
-  ``core.motion.features.kinematic_beats``;
+- kinematic beats: local minima of the mean joint speed smoothed over 0.1 s, at
+  least 0.1 s apart and dipping by 5 % of the speed's 95th percentile (see
+  ``core.motion.features.kinematic_beats``);
 - Beat Coverage = kinematic beats / music beats; Beat Hit Rate = kinematic beats
   within ``tolerance`` (0.1 s) of a music beat / kinematic beats (after Lee et al. 2019);
 - Beat Alignment Score (AIST++): mean over kinematic beats of exp(-d^2 / (2 sigma^2)),

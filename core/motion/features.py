@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
-from scipy.signal import argrelmin
+from scipy.signal import find_peaks
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -90,10 +90,14 @@ def mean_speed(positions: np.ndarray, fps: float, scale: float, smooth: float = 
 
 
 def kinematic_beats(positions: np.ndarray, fps: float, scale: float, smooth: float = 0.1,
-                    order: float = 0.1) -> np.ndarray:
+                    spacing: float = 0.1, prominence: float = 0.05) -> np.ndarray:
     """Frames [K] where the smoothed mean joint speed has a local minimum.
 
-    ``order`` seconds: a minimum must be the lowest within that distance either side.
+    A minimum counts when it is at least ``spacing`` seconds from the next one and
+    dips by ``prominence`` times the speed's 95th percentile below its neighbouring
+    maxima, so that numerical ripples of a steady motion are not beats.
     """
     speed = mean_speed(positions, fps, scale, smooth)
-    return argrelmin(speed, order=max(1, int(round(order * fps))))[0]
+    depth = prominence * max(float(np.percentile(speed, 95)), 1e-9)
+    frames, _ = find_peaks(-speed, distance=max(1, int(round(spacing * fps))), prominence=depth)
+    return frames
