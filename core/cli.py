@@ -164,6 +164,23 @@ def cmd_evaluate(args) -> None:
     _emit(args, metrics, f"{args.dance} against {args.audio}:\n" + _metrics_text(metrics))
 
 
+def cmd_render(args) -> None:
+    from .export.video import export_video
+    from .motion.bvh import read_bvh
+    from .motion.kinematics import drop_static_root
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        raise ChoreoError(f"--size {args.size}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    if args.audio and not Path(args.audio).is_file():
+        raise ChoreoError(f"{args.audio}: no such file")
+    motion = drop_static_root(read_bvh(args.dance))
+    export_video(motion, args.out, args.audio, (w, h), args.fps, args.camera,
+                 progress=lambda f: _progress(f, "rendering"))
+    from .export.video import frame_count
+    print(f"{args.out}: {frame_count(motion.duration, args.fps)} frames at {args.fps:g} fps, {w}x{h}")
+
+
 def cmd_demo(args) -> None:
     from resources.demo import demo_song
     out = Path(args.out)
@@ -231,6 +248,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--plan", help="the plan JSON of the dance, to measure its seams")
     e.add_argument("--json", action="store_true")
     e.set_defaults(fn=cmd_evaluate)
+
+    r = sub.add_parser("render", help="render a dance to an MP4 video with its song")
+    r.add_argument("dance")
+    r.add_argument("--audio")
+    r.add_argument("--out", required=True)
+    r.add_argument("--size", default="1280x720")
+    r.add_argument("--fps", type=float, default=30.0)
+    r.add_argument("--camera", choices=["follow", "fixed"], default="follow")
+    r.set_defaults(fn=cmd_render)
 
     d = sub.add_parser("demo", help="make a dance from the built-in demo song and library")
     d.add_argument("--out", default="out/demo_dance.bvh")

@@ -1,0 +1,1 @@
+"""Files out: BVH lives in core.motion.bvh; video here."""
