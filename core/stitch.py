@@ -3,12 +3,14 @@
 Each bar's segment is resized in time to its bar (rhythm synchronisation) and
 placed so that its root heading and ground position continue from the previous
 segment's; its height stays as recorded (every dance stands on y = 0 in the
-library). At each seam the two sides are joined over TRANSITION seconds either
-side: the joint rotation jump is shared half and half and faded in with the
-cubic smoothstep 3u^2 - 2u^3, so rotations and their rates are continuous
-across the seam. Blending moves the legs, so inside the windows the root is
-then corrected to keep a planted foot where it stands (no sliding) and the
-lowest foot point at the height it had before blending (no floating or sinking).
+library). At each seam, segment B is corrected over the TRANSITION seconds after
+it starts (inertialisation): the offset that makes its first frame continue A at
+A's last velocity, and the velocity difference, decay to zero along a cubic
+Hermite curve (h00 x0 + h10 v0), for every joint rotation and the root position,
+so poses and their rates are continuous across the seam. Blending moves the legs,
+so inside the windows the root is then corrected to keep a planted foot where it
+stands (no sliding) and the lowest foot point at the height it had before
+blending (no floating or sinking).
 Before the first bar the dancer holds its first pose, after the last its last.
 """
 from __future__ import annotations
@@ -21,13 +23,9 @@ from .motion.features import headings, yaw_matrices
 from .motion.kinematics import joint_positions, resample
 from .motion.skeleton import Motion
 
-TRANSITION = 0.15
+TRANSITION = 0.3
 CONTACT_HEIGHT = 0.03  # of the skeleton's scale
 CONTACT_SPEED = 0.4  # skeleton scales per second
-
-
-def _smoothstep(u: np.ndarray) -> np.ndarray:
-    return u * u * (3 - 2 * u)
 
 
 def _yaw_quats(angles: np.ndarray) -> Rotation:
@@ -80,17 +78,15 @@ def assemble(lib: Library, segments: np.ndarray, bars: np.ndarray, fps: float | 
     return _join(dance, seams, int(round(transition * fps)), lib), seams
 
 
-def _seam_windows(seams: np.ndarray, h: int, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Frames, their seam and their signed weight: +s(u) before a seam, -s(u) after it."""
-    k = np.arange(1, h + 1)
-    u = _smoothstep((h + 1 - k) / (h + 1))  # 1 next to the seam, 0 far from it
-    before = seams[:, None] - k[None, :]
-    after = seams[:, None] + k[None, :] - 1
-    frames = np.concatenate([before.ravel(), after.ravel()])
-    seam_of = np.concatenate([np.repeat(np.arange(len(seams)), h)] * 2)
-    weight = np.concatenate([np.tile(u, len(seams)), -np.tile(u, len(seams))])
-    ok = (frames >= 0) & (frames < n_frames)
-    return frames[ok], seam_of[ok], weight[ok]
+def _seam_windows(seams: np.ndarray, h: int, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Frames after each seam, their seam, and the cubic Hermite basis h00(u), h10(u) at u = k / h."""
+    k = np.arange(h)
+    u = k / h
+    h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
+    frames = (seams[:, None] + k[None, :]).ravel()
+    seam_of = np.repeat(np.arange(len(seams)), h)
+    ok = frames < n_frames
+    return frames[ok], seam_of[ok], np.tile(h00, len(seams))[ok], np.tile(h10, len(seams))[ok]
 
 
 def _join(dance: Motion, seams: np.ndarray, h: int, lib: Library) -> Motion:
@@ -99,16 +95,28 @@ def _join(dance: Motion, seams: np.ndarray, h: int, lib: Library) -> Motion:
     T, J = dance.n_frames, dance.skeleton.n_joints
     scale = dance.skeleton.scale()
     before_pos = joint_positions(dance)
-    qa = Rotation.from_quat(dance.rotations[seams - 1].reshape(-1, 4))
-    qb = Rotation.from_quat(dance.rotations[seams].reshape(-1, 4))
-    delta = (qa.inv() * qb).as_rotvec().reshape(len(seams), J, 3)
-    frames, seam_of, weight = _seam_windows(seams, h, T)
-    corr = Rotation.from_rotvec((0.5 * weight[:, None, None] * delta[seam_of]).reshape(-1, 3))
+    seams = seams[(seams >= 2) & (seams < T - 1)]
+    q = lambda f: Rotation.from_quat(dance.rotations[f].reshape(-1, 4))
+    # the offset that makes B start where A, continued at its last velocity, would be,
+    # and the velocity difference; both decay to zero along a cubic Hermite curve
+    va = (q(seams - 2).inv() * q(seams - 1)).as_rotvec()
+    vb = (q(seams).inv() * q(seams + 1)).as_rotvec()
+    x0 = (q(seams).inv() * q(seams - 1) * Rotation.from_rotvec(va)).as_rotvec()
+    v0 = va - vb
+    gap = np.diff(np.append(seams, T))
+    frames, seam_of, h00, h10 = _seam_windows(seams, h, T)
+    ok = (frames - seams[seam_of]) < gap[seam_of]
+    frames, seam_of, h00, h10 = frames[ok], seam_of[ok], h00[ok], h10[ok]
+    x0, v0 = x0.reshape(len(seams), J, 3), v0.reshape(len(seams), J, 3)
+    offset = h00[:, None, None] * x0[seam_of] + h * h10[:, None, None] * v0[seam_of]
     rotations = dance.rotations.copy()
-    rotations[frames] = (Rotation.from_quat(rotations[frames].reshape(-1, 4)) * corr).as_quat().reshape(-1, J, 4)
+    rotations[frames] = (Rotation.from_quat(rotations[frames].reshape(-1, 4))
+                         * Rotation.from_rotvec(offset.reshape(-1, 3))).as_quat().reshape(-1, J, 4)
     translations = dance.translations.copy()
-    jump = translations[seams, 0, 1] - translations[seams - 1, 0, 1]
-    translations[frames, 0, 1] += 0.5 * weight * jump[seam_of]
+    root = translations[:, 0]
+    root_x0 = 2 * root[seams - 1] - root[seams - 2] - root[seams]
+    root_v0 = (root[seams - 1] - root[seams - 2]) - (root[seams + 1] - root[seams])
+    translations[frames, 0] += h00[:, None] * root_x0[seam_of] + h * h10[:, None] * root_v0[seam_of]
     blended = Motion(dance.skeleton, dance.fps, rotations, translations)
 
     feet = [lib.roles[k] for k in ("left_foot", "right_foot", "left_toe", "right_toe")]
