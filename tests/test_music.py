@@ -108,3 +108,13 @@ def test_grid_from_tempo_and_meter_change():
 def test_tempo_nudge_doubles_the_beats():
     g = make_grid(np.arange(0, 20, 1.0), 4, 0)
     assert g.scaled_tempo(2.0).tempo == pytest.approx(120.0)
+
+
+def test_reopening_a_song_reads_the_cached_analysis(write_click, monkeypatch):
+    import core.music.analysis as analysis
+    path = write_click(seconds=8.0)
+    first = analyze_song(path)
+    monkeypatch.setattr(analysis, "song_features", lambda *a, **k: pytest.fail("analysed twice"))
+    again = analyze_song(path)
+    assert np.array_equal(again.grid.beats, first.grid.beats)
+    assert np.allclose(again.bar_climax, first.bar_climax)
