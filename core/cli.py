@@ -152,7 +152,8 @@ def cmd_evaluate(args) -> None:
     from .quality import evaluate
     motion = drop_static_root(read_bvh(args.dance))
     roles = find_roles(motion.skeleton)
-    song = _song(args.__class__(song=args.audio, beats_per_bar=args.beats_per_bar, bpm=None))
+    from .music.analysis import analyze_song
+    song = analyze_song(args.audio, beats_per_bar=args.beats_per_bar)
     seams = None
     if args.plan:
         try:

@@ -23,13 +23,12 @@ from . import cache
 from .errors import ChoreoError, HierarchyMismatch, LibraryError
 from .fileio import atomic_write_bytes
 from .motion.bvh import read_bvh
-from .motion.features import intensity, kinematic_beats, link_directions, shape_descriptor, SHAPE_SAMPLES
+from .motion.features import intensity, kinematic_beats, link_directions, shape_descriptor
 from .motion.kinematics import drop_static_root, joint_positions, resample
 from .motion.roles import find_roles, mirror_pairs
 from .motion.skeleton import Motion, Skeleton
 from .music.analysis import analyze_song
-from .music.climax import bar_means
-from .music.grid import BarGrid, grid_from_tempo, make_grid, nearest_beat
+from .music.grid import BarGrid, grid_from_tempo, make_grid
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 LIBRARY_VERSION = b"library-1"
