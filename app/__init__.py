@@ -1,0 +1,1 @@
+"""The Choreo Studio desktop application: a thin Qt shell over ``core.project.Project``."""

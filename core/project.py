@@ -64,6 +64,7 @@ class Project:
         self._filler: Filler | None = None
         self._connect: np.ndarray | None = None
         self.plan: Plan | None = None
+        self._dance = None
 
     # -- observation ---------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -122,10 +123,29 @@ class Project:
     # -- operations ----------------------------------------------------------------------------------
     def generate(self) -> Plan:
         """Fill every unpinned bar (the exact fill); the plan is kept on the document."""
-        self.plan = self.filler.solve(self.pin_indices())
-        self.plan_ids = [p.segment_id for p in self.plan.placements]
+        return self.set_plan(self.compute_plan())
+
+    def compute_plan(self) -> Plan:
+        """The fill for the current pins, without changing the document (safe in a worker thread
+        while the document is not edited; it only fills caches)."""
+        return self.filler.solve(self.pin_indices())
+
+    def set_plan(self, plan: Plan) -> Plan:
+        self.plan = plan
+        self.plan_ids = [p.segment_id for p in plan.placements]
+        self._dance = None
         self.changed("plan")
-        return self.plan
+        return plan
+
+    def dance(self):
+        """(Motion, seam frames) of the current plan stitched on the song, or None without a plan."""
+        if self.plan is None:
+            return None
+        if self._dance is None:
+            from .stitch import assemble
+            self._dance = assemble(self.library, self.plan.segments, self.song.grid.bars,
+                                   duration=self.song.features.duration)
+        return self._dance
 
     def restore_plan(self) -> Plan | None:
         """The saved plan re-costed on the current song and library, or None when it no longer fits."""
@@ -137,6 +157,7 @@ class Project:
         except ChoreoError:
             return None
         self.plan = self.filler.plan_of(segments, set(self.pins))
+        self._dance = None
         return self.plan
 
     def search(self, bar: int) -> SearchResult:

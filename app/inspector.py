@@ -1,0 +1,70 @@
+"""The inspector: the selected bar's segment and costs, the song's tempo and meter, grid corrections,
+the fill's parameters, and the quality report of the current dance."""
+from __future__ import annotations
+
+from PySide6.QtCore import Signal
+from PySide6.QtWidgets import (QDoubleSpinBox, QFormLayout, QHBoxLayout, QLabel, QPushButton, QSpinBox,
+                               QVBoxLayout, QWidget)
+
+
+class Inspector(QWidget):
+    """Emits gridChanged(dict of set_grid arguments) and parametersChanged(dict)."""
+
+    gridChanged = Signal(dict)
+    parametersChanged = Signal(dict)
+
+    def __init__(self, parent=None) -> None:
+        super().__init__(parent)
+        self.fields = {k: QLabel("-") for k in ("bar", "segment", "dance", "connect", "music", "stretch",
+                                                "tempo", "meter", "bars")}
+        form = QFormLayout()
+        for k, label in self.fields.items():
+            form.addRow(k.capitalize() + ":", label)
+        self.meter = QSpinBox()
+        self.meter.setRange(2, 12)
+        self.meter.setToolTip("Beats per bar")
+        self.meter.editingFinished.connect(lambda: self.gridChanged.emit({"beats_per_bar": self.meter.value()}))
+        self.earlier, self.later = QPushButton("\N{LEFTWARDS ARROW} downbeat"), QPushButton("downbeat \N{RIGHTWARDS ARROW}")
+        self.half, self.double = QPushButton("tempo \N{DIVISION SIGN}2"), QPushButton("tempo \N{MULTIPLICATION SIGN}2")
+        self.slower, self.faster = QPushButton("-1 %"), QPushButton("+1 %")
+        self.beta = QDoubleSpinBox()
+        self.beta.setRange(0.0, 1.0)
+        self.beta.setSingleStep(0.05)
+        self.beta.setToolTip("beta: weight of connection against music in the fill")
+        self.rho = QDoubleSpinBox()
+        self.rho.setRange(0.0, 1.0)
+        self.rho.setSingleStep(0.05)
+        self.rho.setToolTip("rho: weight of relevance against diversity/likes in the search")
+        self.beta.editingFinished.connect(lambda: self.parametersChanged.emit({"beta": round(self.beta.value(), 3)}))
+        self.rho.editingFinished.connect(lambda: self.parametersChanged.emit({"rho": round(self.rho.value(), 3)}))
+        form.addRow("Beats per bar:", self.meter)
+        row1, row2 = QHBoxLayout(), QHBoxLayout()
+        for b in (self.earlier, self.later):
+            row1.addWidget(b)
+        for b in (self.half, self.slower, self.faster, self.double):
+            row2.addWidget(b)
+        form.addRow("First downbeat:", row1)
+        form.addRow("Tempo:", row2)
+        form.addRow("beta:", self.beta)
+        form.addRow("rho:", self.rho)
+        self.quality = QLabel("")
+        self.quality.setWordWrap(True)
+        lay = QVBoxLayout(self)
+        lay.addLayout(form)
+        lay.addWidget(QLabel("<b>Quality</b>"))
+        lay.addWidget(self.quality)
+        lay.addStretch(1)
+
+    def show_values(self, values: dict) -> None:
+        for k, v in values.items():
+            if k in self.fields:
+                self.fields[k].setText(v if isinstance(v, str) else f"{v:.4g}")
+
+    def show_parameters(self, beats_per_bar: int, beta: float, rho: float) -> None:
+        self.meter.setValue(beats_per_bar)
+        self.beta.setValue(beta)
+        self.rho.setValue(rho)
+
+    def show_quality(self, metrics: dict) -> None:
+        self.quality.setText("<br>".join(f"{k.replace('_', ' ')}: {v:.3f}" if isinstance(v, float)
+                                         else f"{k.replace('_', ' ')}: {v}" for k, v in metrics.items()))

@@ -1,0 +1,601 @@
+"""The main window: timeline, viewport, candidate grid, inspector, transport, files, undo."""
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QSettings, Qt, QTimer
+from PySide6.QtGui import QAction, QKeySequence, QUndoCommand, QUndoStack
+from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox, QProgressDialog,
+                               QSplitter, QToolBar)
+
+from core.cache import cache_dir
+from core.errors import ChoreoError
+from core.motion.kinematics import joint_positions, resample
+from core.project import Project, clear_pins, set_grid, set_parameters, set_pin, toggle_like
+
+from .audio import Player
+from .candidates import CandidateGrid
+from .inspector import Inspector
+from .tasks import run_task
+from .timeline import Timeline
+from .viewport import DanceView
+
+AUTOSAVE_SECONDS = 30
+
+
+class DocCommand(QUndoCommand):
+    """A core command on the Qt undo stack."""
+
+    def __init__(self, project: Project, command) -> None:
+        super().__init__(command.text)
+        self.project, self.command = project, command
+
+    def redo(self) -> None:
+        self.command.do(self.project)
+
+    def undo(self) -> None:
+        self.command.undo(self.project)
+
+
+def autosave_path(project: Project) -> Path:
+    name = Path(project.path or project.song_path).stem
+    return cache_dir() / "autosave" / f"{name}.choreo"
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, project: Project) -> None:
+        super().__init__()
+        self.project = project
+        self.undo = QUndoStack(self)
+        self.player = Player()
+        self.selected_bar: int | None = None
+        self.candidates_of: dict[int, list[str]] = {}
+        self.busy = False
+        self.ready = False
+        self.positions: np.ndarray | None = None
+        self.settings = QSettings("ChoreoStudio", "ChoreoStudio")
+
+        self.viewport = DanceView(self)
+        self.viewport.clock = self.player.position
+        self.timeline = Timeline(self)
+        split = QSplitter(Qt.Vertical)
+        split.addWidget(self.viewport)
+        split.addWidget(self.timeline)
+        split.setSizes([520, 160])
+        self.setCentralWidget(split)
+        self.grid = CandidateGrid(self)
+        self.inspector = Inspector(self)
+        for title, widget, area in (("Candidates", self.grid, Qt.RightDockWidgetArea),
+                                    ("Inspector", self.inspector, Qt.RightDockWidgetArea)):
+            dock = QDockWidget(title, self)
+            dock.setObjectName(title)
+            dock.setWidget(widget)
+            self.addDockWidget(area, dock)
+        self.audio_label = QLabel(self.player.message)
+        self.statusBar().addPermanentWidget(self.audio_label)
+        self._actions()
+        self._connect()
+        self.resize(1400, 860)
+        self.update_title()
+
+        self.frame_timer = QTimer(self)
+        self.frame_timer.timeout.connect(self._tick)
+        self.frame_timer.start(16)
+        self.autosave_timer = QTimer(self)
+        self.autosave_timer.timeout.connect(self.autosave)
+        self.autosave_timer.start(AUTOSAVE_SECONDS * 1000)
+        self.project.subscribe(self.on_project_changed)
+        self.load_document()
+
+    # -- building -------------------------------------------------------------------------------------
+    def _action(self, menu, text, slot, shortcut=None, tip=None) -> QAction:
+        act = QAction(text, self)
+        if shortcut:
+            act.setShortcut(QKeySequence(shortcut))
+        if tip:
+            act.setStatusTip(tip)
+        act.triggered.connect(slot)
+        menu.addAction(act)
+        return act
+
+    def _actions(self) -> None:
+        bar = self.menuBar()
+        f = bar.addMenu("&File")
+        self._action(f, "&Open song…", self.open_song, "Ctrl+Shift+O")
+        self._action(f, "Open/import &library…", self.open_library, "Ctrl+L")
+        self._action(f, "&Open project…", self.open_project, QKeySequence.Open)
+        self.recent_menu = f.addMenu("Recent files")
+        self._action(f, "&Save project", self.save, QKeySequence.Save)
+        self._action(f, "Save project &as…", self.save_as, QKeySequence.SaveAs)
+        f.addSeparator()
+        self._action(f, "Export &BVH…", self.export_bvh, "Ctrl+E")
+        self._action(f, "Export &video…", self.export_video, "Ctrl+Shift+E")
+        f.addSeparator()
+        self._action(f, "&Quit", self.close, QKeySequence.Quit)
+        e = bar.addMenu("&Edit")
+        undo = self.undo.createUndoAction(self, "&Undo")
+        undo.setShortcut(QKeySequence.Undo)
+        redo = self.undo.createRedoAction(self, "&Redo")
+        redo.setShortcut(QKeySequence.Redo)
+        e.addAction(undo)
+        e.addAction(redo)
+        e.addSeparator()
+        self._action(e, "&Lock/unlock bar", self.toggle_lock, "K", "Pin the bar's current segment, or unpin it")
+        self._action(e, "&Unpin bar", self.unpin, "U")
+        self._action(e, "&Clear all pins", self.clear_pins)
+        c = bar.addMenu("&Choreograph")
+        self.search_action = self._action(c, "&Search", self.search, "S")
+        self._action(c, "S&et", self.set_selected, "Return")
+        self.generate_action = self._action(c, "&Generate", self.generate, "G")
+        p = bar.addMenu("&Play")
+        self.play_action = self._action(p, "&Play/Pause", self.play_pause, "Space")
+        self._action(p, "&Stop", self.stop, "Ctrl+.")
+        self.loop_action = self._action(p, "&Loop selected bar", self.toggle_loop, "Ctrl+R")
+        self.loop_action.setCheckable(True)
+        self._action(p, "&Next bar", lambda: self.step_bar(1), "Right")
+        self._action(p, "P&revious bar", lambda: self.step_bar(-1), "Left")
+        self._action(p, "Reset &camera", self.viewport.reset_camera, "Home")
+        tb = QToolBar("Transport", self)
+        tb.setObjectName("Transport")
+        for act in (self.play_action, self.loop_action, self.search_action, self.generate_action):
+            tb.addAction(act)
+        self.addToolBar(tb)
+        self._refresh_recent()
+
+    def _connect(self) -> None:
+        self.timeline.barClicked.connect(self.select_bar)
+        self.timeline.seeked.connect(self.seek)
+        self.grid.searchRequested.connect(self.search)
+        self.grid.setRequested.connect(self.set_candidate)
+        self.grid.likeToggled.connect(self.toggle_like)
+        self.grid.countChanged.connect(self.change_count)
+        self.inspector.gridChanged.connect(lambda v: self.push(set_grid(self.project, **v)))
+        self.inspector.parametersChanged.connect(self.change_parameters)
+        self.inspector.earlier.clicked.connect(lambda: self.shift_downbeat(-1))
+        self.inspector.later.clicked.connect(lambda: self.shift_downbeat(1))
+        self.inspector.half.clicked.connect(lambda: self.scale_tempo(0.5))
+        self.inspector.double.clicked.connect(lambda: self.scale_tempo(2.0))
+        self.inspector.slower.clicked.connect(lambda: self.scale_tempo(0.99))
+        self.inspector.faster.clicked.connect(lambda: self.scale_tempo(1.01))
+        self.undo.cleanChanged.connect(lambda _: self.update_title())
+
+    # -- messages ----------------------------------------------------------------------------------------
+    def error(self, message: str) -> None:
+        """Say what went wrong without blocking or losing anything."""
+        self.statusBar().showMessage(message, 15000)
+        box = QMessageBox(QMessageBox.Warning, "Choreo Studio", message, QMessageBox.Ok, self)
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.open()
+        self.last_error = message
+
+    def status(self, message: str) -> None:
+        self.statusBar().showMessage(message, 8000)
+
+    def update_title(self) -> None:
+        name = Path(self.project.path).stem if self.project.path else Path(self.project.song_path).stem
+        self.setWindowTitle(f"Choreo Studio - {name}{'' if self.undo.isClean() else ' *'}")
+
+    # -- loading ---------------------------------------------------------------------------------------
+    def load_document(self) -> None:
+        """Analyse the song and load the library in a worker, then show (or make) the plan."""
+        project = self.project
+        self.ready = False
+        self.busy = True
+        self.status("Loading song and library…")
+
+        def work(progress):
+            progress(0.1, "analysing song")
+            song = project.song
+            progress(0.5, "loading library")
+            project.library
+            plan = project.restore_plan() or project.compute_plan()
+            from core.music.audio import load_audio
+            return song, plan, load_audio(project.song_path)
+
+        def done(result):
+            song, plan, samples = result
+            self.busy = False
+            self.player.load(samples, 22050)
+            self.show_song()
+            self.project.set_plan(plan)
+            self.ready = True
+            self.status(f"Ready: {song.n_bars} bars at {song.grid.tempo:.1f} bpm, {len(project.library)} segments")
+
+        run_task(work, done, self._failed, lambda f, m: self.status(m))
+
+    def _failed(self, message: str) -> None:
+        self.busy = False
+        self.error(message)
+
+    def show_song(self) -> None:
+        song = self.project.song
+        self.timeline.set_song(song.features.duration, song.features.frame_times, song.features.rms,
+                               song.grid.beats, song.grid.bars)
+        self.inspector.show_parameters(self.project.beats_per_bar, self.project.beta, self.project.rho)
+        self.refresh_bars()
+
+    # -- document changes ------------------------------------------------------------------------------
+    def on_project_changed(self, event: str) -> None:
+        if event == "plan":
+            self.show_dance()
+        elif event in ("grid", "parameters"):
+            if event == "grid":
+                self.candidates_of.clear()
+            try:
+                self.show_song()
+            except ChoreoError as exc:
+                self.error(str(exc))
+                return
+            self.generate()
+        self.refresh_bars()
+        if event == "likes":
+            self.grid.refresh(self.project.likes.get(self.selected_bar, []))
+        self.update_title()
+
+    def show_dance(self) -> None:
+        dance = self.project.dance()
+        if dance is None:
+            return
+        motion, seams = dance
+        self.positions = joint_positions(motion)
+        self.viewport.set_dance(motion.skeleton, self.positions, motion.fps)
+        from core.quality import evaluate
+        self.inspector.show_quality(evaluate(motion, self.project.library.roles, self.project.song.grid.beats, seams))
+
+    def refresh_bars(self) -> None:
+        if self.project._song is None:
+            return
+        n = self.project.song.n_bars
+        plan = self.project.plan
+        labels = []
+        for q in range(n):
+            if q in self.project.pins:
+                labels.append(self.project.pins[q])
+            elif plan is not None and q < len(plan.placements):
+                labels.append(plan.placements[q].segment_id)
+            else:
+                labels.append("")
+        self.timeline.set_bars(labels, set(self.project.pins), self.selected_bar)
+        self.show_inspector()
+
+    def show_inspector(self) -> None:
+        song = self.project.song
+        values = {"tempo": f"{song.grid.tempo:.1f} bpm", "meter": f"{song.grid.beats_per_bar} beats per bar",
+                  "bars": str(song.n_bars)}
+        q = self.selected_bar
+        plan = self.project.plan
+        if q is not None and plan is not None and q < len(plan.placements):
+            p = plan.placements[q]
+            values.update({"bar": f"{q}{' (pinned)' if p.pinned else ''}", "segment": p.segment_id,
+                           "dance": self.project.library.dance_of(p.segment).name,
+                           "connect": p.connect, "music": p.music,
+                           "stretch": f"{p.stretch:.3f} (x{p.stretch_factor:.2f})"})
+        self.inspector.show_values(values)
+
+    def push(self, command) -> None:
+        try:
+            self.undo.push(DocCommand(self.project, command))
+        except ChoreoError as exc:
+            self.error(str(exc))
+
+    # -- bars and candidates ------------------------------------------------------------------------
+    def select_bar(self, q: int) -> None:
+        self.selected_bar = q
+        self.refresh_bars()
+        if self.ready and q not in self.candidates_of:
+            self.search()
+        elif q in self.candidates_of:
+            self.show_candidates(q, self.candidates_of[q])
+
+    def step_bar(self, d: int) -> None:
+        if self.project._song is None:
+            return
+        q = 0 if self.selected_bar is None else int(np.clip(self.selected_bar + d, 0, self.project.song.n_bars - 1))
+        self.select_bar(q)
+        self.seek(float(self.project.song.grid.bars[q, 0]))
+
+    def search(self) -> None:
+        if self.selected_bar is None or not self.ready:
+            self.status("Select a bar first")
+            return
+        try:
+            result = self.project.search(self.selected_bar)
+        except ChoreoError as exc:
+            self.error(str(exc))
+            return
+        ids = [self.project.library.segments[m].id for m in result.candidates]
+        self.candidates_of[self.selected_bar] = ids
+        self.last_search = result
+        self.show_candidates(self.selected_bar, ids, result.round, result.diversity)
+
+    def show_candidates(self, q: int, ids: list[str], round_index: int | None = None,
+                        diversity: float | None = None) -> None:
+        lib = self.project.library
+        bar = self.project.song.grid.bars[q]
+        clips = []
+        for segment_id in ids:
+            clip = lib.clip(lib.index(segment_id))
+            times = np.arange(int((bar[1] - bar[0]) * lib.fps)) / lib.fps * clip.duration / (bar[1] - bar[0])
+            motion = resample(clip, times)
+            pos = joint_positions(motion)
+            pos -= pos[:1, :1] * [1, 0, 1]  # previews stay centred
+            clips.append((lib.skeleton, pos, lib.fps))
+        from core.search import diversity as div
+        state = self.project.feedback.get(q, {"round": 1})
+        self.grid.show_candidates(q, state["round"] - 1 if round_index is None else round_index,
+                                  div(lib, [lib.index(i) for i in ids]) if diversity is None else diversity,
+                                  ids, clips, self.project.likes.get(q, []))
+
+    def toggle_like(self, segment_id: str) -> None:
+        if self.selected_bar is not None:
+            self.push(toggle_like(self.project, self.selected_bar, segment_id))
+
+    def set_candidate(self, segment_id: str) -> None:
+        if self.selected_bar is not None:
+            self.push(set_pin(self.project, self.selected_bar, segment_id))
+            self.status(f"Pinned {segment_id} to bar {self.selected_bar}; press Generate to refill the others")
+
+    def set_selected(self) -> None:
+        if self.grid.selected:
+            self.set_candidate(self.grid.selected)
+
+    def change_count(self, delta: int) -> None:
+        n = int(np.clip(self.project.count + delta, 4, 8))
+        if n != self.project.count:
+            self.project.count = n  # a view setting, not an edit worth an undo step
+            self.status(f"{n} candidates per round")
+
+    def unpin(self) -> None:
+        if self.selected_bar is not None and self.selected_bar in self.project.pins:
+            self.push(set_pin(self.project, self.selected_bar, None))
+
+    def toggle_lock(self) -> None:
+        q = self.selected_bar
+        if q is None or self.project.plan is None:
+            return
+        if q in self.project.pins:
+            self.unpin()
+        else:
+            self.push(set_pin(self.project, q, self.project.plan.placements[q].segment_id))
+
+    def clear_pins(self) -> None:
+        self.push(clear_pins(self.project))
+
+    def change_parameters(self, values: dict) -> None:
+        if any(getattr(self.project, k) != v for k, v in values.items()):
+            self.push(set_parameters(self.project, **values))
+
+    def shift_downbeat(self, beats: int) -> None:
+        grid = self.project.song.grid
+        i = int(np.clip(grid.first_downbeat + beats, 0, len(grid.beats) - 2))
+        self.push(set_grid(self.project, first_downbeat=float(grid.beats[i])))
+
+    def scale_tempo(self, factor: float) -> None:
+        self.push(set_grid(self.project, tempo_factor=self.project.tempo_factor * factor))
+
+    # -- generate ----------------------------------------------------------------------------------------
+    def generate(self) -> None:
+        if self.busy or self.project._raw_song is None:
+            return
+        self.busy = True
+        self.status("Generating…")
+        project = self.project
+
+        def done(plan):
+            self.busy = False
+            project.set_plan(plan)
+            self.status(f"Generated: total cost {plan.total_cost:.3f}")
+
+        run_task(lambda progress: project.compute_plan(), done, self._failed)
+
+    # -- transport ------------------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        t = self.player.position()
+        if self.player.playing or self.timeline.playhead != t:
+            self.timeline.set_playhead(t)
+        self.viewport.update()
+        self.grid.tick()
+
+    def play_pause(self) -> None:
+        if self.player.playing:
+            self.player.pause()
+        else:
+            self.player.play()
+            self.audio_label.setText(self.player.message)
+
+    def stop(self) -> None:
+        self.player.stop()
+        self.timeline.set_playhead(0.0)
+
+    def seek(self, t: float) -> None:
+        self.player.seek(t)
+        self.timeline.set_playhead(self.player.position())
+
+    def toggle_loop(self, on: bool) -> None:
+        if on and self.selected_bar is not None:
+            a, b = self.project.song.grid.bars[self.selected_bar]
+            self.player.loop = (float(a), float(b))
+            self.seek(float(a))
+        else:
+            self.player.loop = None
+            self.loop_action.setChecked(False)
+
+    # -- files -------------------------------------------------------------------------------------------
+    def _remember(self, path: str) -> None:
+        recent = [p for p in (self.settings.value("recent", []) or []) if p != path]
+        self.settings.setValue("recent", [path] + recent[:9])
+        self._refresh_recent()
+
+    def _refresh_recent(self) -> None:
+        self.recent_menu.clear()
+        for path in self.settings.value("recent", []) or []:
+            self._action(self.recent_menu, path, lambda _=False, p=path: self.open_path(p))
+
+    def open_path(self, path: str) -> None:
+        try:
+            project = Project.load(path) if path.endswith(".choreo") else Project(song_path=path)
+        except ChoreoError as exc:
+            self.error(str(exc))
+            return
+        if not self.relink(project):
+            return
+        self.replace_project(project)
+        self._remember(path)
+
+    def relink(self, project: Project) -> bool:
+        """Ask for files that have moved; False when the user gives up."""
+        for missing in project.missing_files():
+            found, _ = QFileDialog.getOpenFileName(self, f"Where is {Path(missing).name}?", str(Path(missing).parent))
+            if not found:
+                self.error(f"{missing}: not found; the project was not opened")
+                return False
+            if missing == project.song_path:
+                project.song_path = found
+            else:
+                project.library_path = found
+        return True
+
+    def replace_project(self, project: Project) -> None:
+        self.player.stop()
+        self.project = project
+        self.project.subscribe(self.on_project_changed)
+        self.undo.clear()
+        self.selected_bar = None
+        self.candidates_of.clear()
+        self.update_title()
+        self.load_document()
+
+    def open_song(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open song", "", "Audio (*.wav *.flac *.ogg *.mp3 *.m4a)")
+        if path:
+            project = Project(song_path=path, library_path=self.project.library_path)
+            self.replace_project(project)
+            self._remember(path)
+
+    def open_project(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open project", "", "Choreo Studio project (*.choreo)")
+        if path:
+            self.open_path(path)
+
+    def open_library(self) -> None:
+        folder = QFileDialog.getExistingDirectory(self, "Import a folder of BVH dances")
+        if folder:
+            self.import_library(folder, str(Path(folder) / "library.choreolib"))
+
+    def import_library(self, folder: str, out: str) -> None:
+        from core.library import build_library, save_library
+        dialog = QProgressDialog("Importing dances…", None, 0, 100, self)
+        dialog.setWindowModality(Qt.WindowModal)
+        dialog.show()
+
+        def work(progress):
+            lib = build_library(folder, progress=progress)
+            save_library(out, lib)
+            return lib
+
+        def done(lib):
+            dialog.close()
+            self.project.library_path = out
+            self.project._library = lib
+            self.project.changed("library")
+            self.candidates_of.clear()
+            self.status(f"Library {folder}: {len(lib)} segments")
+            self.generate()
+
+        def failed(message):
+            dialog.close()
+            self._failed(message)
+
+        run_task(work, done, failed, lambda f, m: (dialog.setValue(int(f * 100)), dialog.setLabelText(m)))
+
+    def save(self) -> bool:
+        if self.project.path is None:
+            return self.save_as()
+        try:
+            self.project.save()
+        except (ChoreoError, OSError) as exc:
+            self.error(f"could not save: {exc}")
+            return False
+        self.undo.setClean()
+        autosave_path(self.project).unlink(missing_ok=True)
+        self.status(f"Saved {self.project.path}")
+        self._remember(self.project.path)
+        self.update_title()
+        return True
+
+    def save_as(self) -> bool:
+        path, _ = QFileDialog.getSaveFileName(self, "Save project", "", "Choreo Studio project (*.choreo)")
+        if not path:
+            return False
+        self.project.path = path if path.endswith(".choreo") else path + ".choreo"
+        return self.save()
+
+    def autosave(self) -> None:
+        if self.undo.isClean():
+            return
+        path = autosave_path(self.project)
+        saved_path = self.project.path
+        try:
+            self.project.save(path)
+        except (ChoreoError, OSError):
+            pass
+        finally:
+            self.project.path = saved_path
+
+    def export_bvh(self, path: str | None = None) -> None:
+        from core.motion.bvh import write_bvh
+        dance = self.project.dance()
+        if dance is None:
+            self.error("nothing to export yet: generate a dance first")
+            return
+        path = path or QFileDialog.getSaveFileName(self, "Export BVH", "", "BVH (*.bvh)")[0]
+        if path:
+            try:
+                notes = write_bvh(path, dance[0])
+            except OSError as exc:
+                self.error(f"{path}: {exc.strerror or exc}")
+                return
+            self.status(f"Exported {path}" + (f" ({'; '.join(notes)})" if notes else ""))
+
+    def export_video(self, path: str | None = None, size=(1280, 720)) -> None:
+        from core.export.video import export_video
+        dance = self.project.dance()
+        if dance is None:
+            self.error("nothing to export yet: generate a dance first")
+            return
+        path = path or QFileDialog.getSaveFileName(self, "Export video", "", "MP4 video (*.mp4)")[0]
+        if not path:
+            return
+        cancel = threading.Event()
+        dialog = QProgressDialog("Rendering video…", "Cancel", 0, 1000, self)
+        dialog.setWindowModality(Qt.WindowModal)
+        dialog.canceled.connect(cancel.set)
+        dialog.show()
+        motion, song = dance[0], self.project.song_path
+
+        def work(progress):
+            return export_video(motion, path, song, size, 30.0,
+                                progress=lambda f: (progress(f, ""), not cancel.is_set())[1])
+
+        def done(out):
+            dialog.close()
+            self.status(f"Exported {out}")
+
+        def failed(message):
+            dialog.close()
+            self.status(message) if "cancelled" in message else self.error(message)
+
+        self.video_task = run_task(work, done, failed, lambda f, m: dialog.setValue(int(f * 1000)))
+
+    def closeEvent(self, event) -> None:
+        if not self.undo.isClean():
+            answer = QMessageBox.question(self, "Choreo Studio", "Save the changes to this project?",
+                                          QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel)
+            if answer == QMessageBox.Cancel or (answer == QMessageBox.Save and not self.save()):
+                event.ignore()
+                return
+        self.player.stop()
+        autosave_path(self.project).unlink(missing_ok=True)
+        event.accept()
