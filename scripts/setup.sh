@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One-command set-up on Debian/Ubuntu: system packages, a virtual environment
 # in .venv, the project with its test extras. Then, unless --no-run is given,
-# it makes a dance from the built-in demo (and opens the studio once it exists).
+# it opens the studio on the built-in demo (without a display: makes the demo dance).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -32,5 +32,9 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
 fi
 
 if [ "${1:-}" != "--no-run" ]; then
+  if [ -n "${DISPLAY:-}${WAYLAND_DISPLAY:-}" ]; then
+    exec .venv/bin/choreo-studio
+  fi
+  echo "no display: making the demo dance on the command line instead of opening the studio" >&2
   exec .venv/bin/choreo demo
 fi

@@ -1,4 +1,6 @@
 import os
+import shutil
+import subprocess
 import tempfile
 from pathlib import Path
 
@@ -7,6 +9,33 @@ import pytest
 
 # every test run gets its own cache, so nothing leaks in from earlier runs
 os.environ.setdefault("CHOREO_CACHE", tempfile.mkdtemp(prefix="choreo-test-cache-"))
+
+def pytest_configure(config):
+    """Qt windows need an X server for OpenGL (llvmpipe); start a private Xvfb when there is no display."""
+    if not os.environ.get("DISPLAY") and shutil.which("Xvfb"):
+        read, write = os.pipe()
+        proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
+                                pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(write)
+        with os.fdopen(read) as fh:
+            number = fh.readline().strip()
+        if number:
+            os.environ["DISPLAY"] = f":{number}"
+            config._xvfb = proc
+        else:
+            proc.kill()
+    os.environ["QT_QPA_PLATFORM"] = "xcb"
+    from PySide6.QtGui import QSurfaceFormat
+    from app.main import gl_format
+    QSurfaceFormat.setDefaultFormat(gl_format())
+
+
+def pytest_unconfigure(config):
+    proc = getattr(config, "_xvfb", None)
+    if proc is not None:
+        proc.terminate()
+        proc.wait(timeout=10)
+
 
 SHARED_BVH = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bvh"
 SR = 22050

@@ -1,0 +1,119 @@
+"""The studio window driven as a user drives it (pytest-qt under Xvfb, real OpenGL on llvmpipe)."""
+import json
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+
+from app.main import make_project
+from app.window import MainWindow
+from core.motion.bvh import read_bvh
+from core.render.renderer import CLEAR_COLOR
+
+
+@pytest.fixture
+def window(qtbot, demo_library):
+    w = MainWindow(make_project(None))
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    yield w
+    w.undo.setClean()  # no save prompt when the test closes it
+
+
+def test_opens_on_the_demo_ready_to_play(window):
+    assert window.windowTitle() == "Choreo Studio - demo_song"
+    assert window.project.plan is not None and len(window.timeline.labels) == window.project.song.n_bars
+    assert "audio" in window.audio_label.text()
+
+
+def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp_path):
+    w = window
+    w.select_bar(2)
+    first = list(w.grid.cells)
+    assert len(first) == 6 and w.grid.info.text().startswith("round 1")
+    liked = first[1].segment_id
+    qtbot.mouseClick(first[1].view, Qt.LeftButton)
+    assert w.project.likes == {2: [liked]}
+    assert "\N{HEAVY CHECK MARK}" in first[1].label.text()
+    w.grid.search.click()
+    second = [c.segment_id for c in w.grid.cells]
+    assert w.grid.info.text().startswith("round 2") and not set(second) & {c.segment_id for c in first}
+    chosen = second[0]
+    w.grid.selected = chosen
+    w.grid.set_button.click()
+    assert w.project.pins == {2: chosen}
+    w.generate_action.trigger()
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan.placements[2].segment_id == chosen, timeout=30000)
+    plan = w.project.plan
+    assert plan.placements[2].pinned and all(p.segment_id for p in plan.placements)
+    assert w.timeline.labels[2] == chosen and 2 in w.timeline.pinned
+
+    w.undo.undo()  # the pin
+    assert w.project.pins == {}
+    w.undo.undo()  # the like
+    assert w.project.likes == {}
+    w.undo.redo()
+    w.undo.redo()
+    assert w.project.pins == {2: chosen} and w.project.likes == {2: [liked]}
+
+    path = tmp_path / "mine.choreo"
+    w.project.path = str(path)
+    assert w.save() and w.windowTitle() == "Choreo Studio - mine"
+    saved = json.loads(path.read_text())
+    assert saved["pins"] == {"2": chosen} and saved["plan"] == w.project.plan_ids
+
+    w.open_path(str(path))
+    qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    assert w.project.to_json() == saved
+    assert w.project.plan_ids == saved["plan"]
+
+    out = tmp_path / "dance.bvh"
+    w.export_bvh(str(out))
+    assert read_bvh(out).n_frames == w.project.dance()[0].n_frames
+
+
+def test_viewport_shows_the_dancer(window, qtbot):
+    qtbot.wait(300)
+    image = window.viewport.grabFramebuffer()
+    pixels = np.array([[image.pixelColor(x, y).getRgb()[:3] for x in range(0, image.width(), 8)]
+                       for y in range(0, image.height(), 8)])
+    clear = np.round(np.array(CLEAR_COLOR) * 255)
+    assert (np.abs(pixels - clear).sum(axis=2) > 60).mean() > 0.01
+
+
+def test_grid_correction_updates_bars_and_refills(window, qtbot):
+    bars = window.project.song.n_bars
+    window.inspector.meter.setValue(3)
+    window.inspector.meter.editingFinished.emit()
+    qtbot.waitUntil(lambda: not window.busy and len(window.project.plan.placements) == window.project.song.n_bars,
+                    timeout=30000)
+    assert window.project.song.grid.beats_per_bar == 3 and window.project.song.n_bars > bars
+    window.undo.undo()
+    qtbot.waitUntil(lambda: not window.busy and len(window.project.plan.placements) == bars, timeout=30000)
+
+
+def test_playback_without_audio_runs_on_the_wall_clock(window, qtbot):
+    window.play_pause()
+    qtbot.wait(400)
+    window.play_pause()
+    t = window.player.position()
+    assert 0.2 < t < 2.0
+    assert window.timeline.playhead == pytest.approx(t, abs=0.1)
+
+
+def test_bad_song_is_reported_not_raised(window, qtbot, tmp_path):
+    bad = tmp_path / "broken.wav"
+    bad.write_bytes(b"not audio at all" * 50)
+    window.open_path(str(bad))
+    qtbot.waitUntil(lambda: getattr(window, "last_error", "").startswith(str(bad)), timeout=30000)
+    assert "broken.wav" in window.last_error
+
+
+def test_video_export_from_the_studio(window, qtbot, tmp_path):
+    out = tmp_path / "dance.mp4"
+    window.project.dance()  # already made; the export renders it
+    motion = window.project.dance()[0]
+    window.project._dance = (motion.frames(0, 30), window.project._dance[1])
+    window.export_video(str(out), size=(160, 120))
+    qtbot.waitUntil(out.exists, timeout=60000)
