@@ -320,17 +320,16 @@ class History:
         self.undone.clear()
 
     def undo(self) -> bool:
-        if not self.done:
-            return False
-        command = self.done.pop()
-        command.undo(self.project)
-        self.undone.append(command)
-        return True
+        return self._move(self.done, self.undone, lambda c: c.undo(self.project))
 
     def redo(self) -> bool:
-        if not self.undone:
+        return self._move(self.undone, self.done, lambda c: c.do(self.project))
+
+    @staticmethod
+    def _move(source: list, target: list, apply) -> bool:
+        if not source:
             return False
-        command = self.undone.pop()
-        command.do(self.project)
-        self.done.append(command)
+        command = source.pop()
+        apply(command)
+        target.append(command)
         return True
