@@ -3,21 +3,35 @@ the fill's parameters, and the quality report of the current dance."""
 from __future__ import annotations
 
 from PySide6.QtCore import Signal
-from PySide6.QtWidgets import (QDoubleSpinBox, QFormLayout, QHBoxLayout, QLabel, QPushButton, QSpinBox,
-                               QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QHBoxLayout, QLabel, QPushButton,
+                               QSpinBox, QVBoxLayout, QWidget)
+
+from core.methods import METHODS
 
 
 class Inspector(QWidget):
-    """Emits gridChanged(dict of set_grid arguments) and parametersChanged(dict)."""
+    """Emits gridChanged(dict of set_grid arguments), parametersChanged(dict) and methodChanged(name)."""
 
     gridChanged = Signal(dict)
     parametersChanged = Signal(dict)
+    methodChanged = Signal(str)
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
+        self.method = QComboBox()
+        self.method.setToolTip("How Generate makes the dance; pins are kept by every method")
+        for name, cls in METHODS.items():
+            self.method.addItem(cls.title, name)
+            reason = cls.unavailable()
+            item = self.method.model().item(self.method.count() - 1)
+            item.setToolTip(reason or cls.summary)
+            if reason:
+                item.setEnabled(False)
+        self.method.activated.connect(lambda i: self.methodChanged.emit(self.method.itemData(i)))
         self.fields = {k: QLabel("-") for k in ("bar", "segment", "dance", "connect", "music", "stretch",
                                                 "tempo", "meter", "bars")}
         form = QFormLayout()
+        form.addRow("Method:", self.method)
         for k, label in self.fields.items():
             form.addRow(k.capitalize() + ":", label)
         self.meter = QSpinBox()
@@ -60,10 +74,12 @@ class Inspector(QWidget):
             if k in self.fields:
                 self.fields[k].setText(v if isinstance(v, str) else f"{v:.4g}")
 
-    def show_parameters(self, beats_per_bar: int, beta: float, rho: float) -> None:
+    def show_parameters(self, beats_per_bar: int, beta: float, rho: float, method: str) -> None:
         self.meter.setValue(beats_per_bar)
         self.beta.setValue(beta)
+        self.beta.setEnabled(method == "authoring")
         self.rho.setValue(rho)
+        self.method.setCurrentIndex(self.method.findData(method))
 
     def show_quality(self, metrics: dict) -> None:
         self.quality.setText("<br>".join(f"{k.replace('_', ' ')}: {v:.3f}" if isinstance(v, float)

@@ -13,7 +13,7 @@ from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QM
 from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.motion.kinematics import joint_positions, resample
-from core.project import Project, clear_pins, set_grid, set_parameters, set_pin, toggle_like
+from core.project import Project, clear_pins, set_grid, set_method, set_parameters, set_pin, toggle_like
 
 from .audio import Player
 from .candidates import CandidateGrid
@@ -153,6 +153,7 @@ class MainWindow(QMainWindow):
         self.grid.countChanged.connect(self.change_count)
         self.inspector.gridChanged.connect(lambda v: self.push(set_grid(self.project, **v)))
         self.inspector.parametersChanged.connect(self.change_parameters)
+        self.inspector.methodChanged.connect(self.change_method)
         self.inspector.earlier.clicked.connect(lambda: self.shift_downbeat(-1))
         self.inspector.later.clicked.connect(lambda: self.shift_downbeat(1))
         self.inspector.half.clicked.connect(lambda: self.scale_tempo(0.5))
@@ -213,7 +214,8 @@ class MainWindow(QMainWindow):
         song = self.project.song
         self.timeline.set_song(song.features.duration, song.features.frame_times, song.features.rms,
                                song.grid.beats, song.grid.bars)
-        self.inspector.show_parameters(self.project.beats_per_bar, self.project.beta, self.project.rho)
+        self.inspector.show_parameters(self.project.beats_per_bar, self.project.parameters_of("authoring")["beta"],
+                                       self.project.rho, self.project.method)
         self.refresh_bars()
 
     # -- document changes ------------------------------------------------------------------------------
@@ -247,14 +249,13 @@ class MainWindow(QMainWindow):
     def refresh_bars(self) -> None:
         if self.project._song is None:
             return
-        n = self.project.song.n_bars
-        plan = self.project.plan
         labels = []
-        for q in range(n):
+        for q in range(self.project.song.n_bars):
+            p = self.project.bar_placement(q)
             if q in self.project.pins:
                 labels.append(self.project.pins[q])
-            elif plan is not None and q < len(plan.placements):
-                labels.append(plan.placements[q].segment_id)
+            elif p is not None:
+                labels.append(p.segment or f"{p.dance}@{p.source_start:.1f}s")
             else:
                 labels.append("")
         self.timeline.set_bars(labels, set(self.project.pins), self.selected_bar)
@@ -265,13 +266,13 @@ class MainWindow(QMainWindow):
         values = {"tempo": f"{song.grid.tempo:.1f} bpm", "meter": f"{song.grid.beats_per_bar} beats per bar",
                   "bars": str(song.n_bars)}
         q = self.selected_bar
-        plan = self.project.plan
-        if q is not None and plan is not None and q < len(plan.placements):
-            p = plan.placements[q]
-            values.update({"bar": f"{q}{' (pinned)' if p.pinned else ''}", "segment": p.segment_id,
-                           "dance": self.project.library.dance_of(p.segment).name,
-                           "connect": p.connect, "music": p.music,
-                           "stretch": f"{p.stretch:.3f} (x{p.stretch_factor:.2f})"})
+        p = self.project.bar_placement(q) if q is not None and q < song.n_bars else None
+        if p is not None:
+            values.update({"bar": f"{q}{' (pinned)' if p.pinned else ''}",
+                           "segment": p.segment or f"{p.source_start:.2f}-{p.source_end:.2f} s",
+                           "dance": p.dance + (" (mirrored)" if p.mirrored else ""),
+                           "connect": p.cost.get("connect", "-"), "music": p.cost.get("music", "-"),
+                           "stretch": f"x{p.stretch_factor:.2f}"})
         self.inspector.show_values(values)
 
     def push(self, command) -> None:
@@ -357,8 +358,13 @@ class MainWindow(QMainWindow):
             return
         if q in self.project.pins:
             self.unpin()
-        else:
-            self.push(set_pin(self.project, q, self.project.plan.placements[q].segment_id))
+            return
+        p = self.project.bar_placement(q)
+        if p.segment is None:
+            self.error(f"bar {q} is danced by a span of {p.dance}, not by one library segment; "
+                       "pick a candidate and Set it to pin the bar")
+            return
+        self.push(set_pin(self.project, q, p.segment))
 
     def clear_pins(self) -> None:
         self.push(clear_pins(self.project))
@@ -366,6 +372,11 @@ class MainWindow(QMainWindow):
     def change_parameters(self, values: dict) -> None:
         if any(getattr(self.project, k) != v for k, v in values.items()):
             self.push(set_parameters(self.project, **values))
+
+    def change_method(self, name: str) -> None:
+        if name != self.project.method:
+            self.candidates_of.clear()
+            self.push(set_method(self.project, name))
 
     def shift_downbeat(self, beats: int) -> None:
         grid = self.project.song.grid
@@ -385,8 +396,11 @@ class MainWindow(QMainWindow):
 
         def done(plan):
             self.busy = False
+            if project is not self.project:
+                return
             project.set_plan(plan)
-            self.status(f"Generated: total cost {plan.total_cost:.3f}")
+            self.status(f"Generated with {plan.method}: {len(plan.placements)} placements, "
+                        f"total cost {plan.total_cost:.3f}")
 
         run_task(lambda progress: project.compute_plan(), done, self._failed)
 

@@ -1,8 +1,12 @@
-"""The ``choreo`` command line: library, analyze, search, generate, demo."""
+"""The ``choreo`` command line: library, analyze, methods, search, generate, evaluate, render, demo.
+
+``search`` and ``generate`` go through the same ``Project`` document as the studio.
+"""
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
@@ -21,15 +25,11 @@ def _progress(fraction: float, message: str) -> None:
 
 
 def _load_lib(path: str | None):
-    from .library import load_library
+    from .library import open_library
     if path is None:
         from resources.demo import demo_library_path
         path = demo_library_path(progress=_progress)
-    p = Path(path)
-    if p.is_dir():
-        from .library import build_library
-        return build_library(p, progress=_progress)
-    return load_library(p)
+    return open_library(path, progress=_progress)
 
 
 def _emit(args, data: dict, text: str) -> None:
@@ -77,67 +77,117 @@ def cmd_analyze(args) -> None:
     text = [f"{args.song}: {song.features.duration:.2f} s, {g.tempo:.1f} bpm, {g.beats_per_bar}/4, "
             f"{len(g.beats)} beats, {g.n_bars} bars"]
     text += [f"  bar {b['index']:3d}  {b['start']:7.2f}-{b['end']:7.2f} s  climax {b['climax']:.3f}" for b in data["bars"]]
+    if args.novelty:
+        from .music.features import frame_rate, normaliser, song_frame_features
+        from .music.novelty import novelty
+        frames = song_frame_features(args.song)
+        mean, std = normaliser(frames)
+        nov = novelty((frames - mean) / std, frame_rate())
+        data["novelty"] = nov.to_json(0.0, song.features.duration)
+        text.append("novelty boundaries: " + " ".join(f"{b:.2f}" for b in nov.boundaries))
     _emit(args, data, "\n".join(text))
 
 
-def _filler(args, song, lib):
-    from .fill import Filler
-    bars = song.grid.bars
-    filler = Filler(lib, song.bar_climax, bars[:, 1] - bars[:, 0], beta=args.beta)
-    if getattr(args, "seed", None):
-        # exact ties are broken by a perturbation far below any real cost difference
-        filler.node += np.random.default_rng(args.seed).random(filler.node.shape).astype(np.float32) * 1e-6
-    return filler
+def _project(args):
+    """The document behind ``search`` and ``generate``, as the studio would hold it."""
+    from .library import tag_mask
+    from .methods import parse_params
+    from .project import Project
+    lib = _load_lib(args.library)
+    params = parse_params(args.method, args.param)
+    if getattr(args, "beta", None) is not None:
+        params = {**params, **parse_params(args.method, [f"beta={args.beta}"])}
+    if getattr(args, "seed", None) is not None and any(p == "seed" for p in _param_names(args.method)):
+        params.setdefault("seed", args.seed)
+    tags = _parse_pairs(args.tag, "--tag", "KEY=VALUE, e.g. genre=waltz")
+    if tags:
+        tag_mask(lib, tags)
+    project = Project(song_path=str(args.song), library_path=args.library, beats_per_bar=args.beats_per_bar,
+                      bpm=args.bpm, method=args.method, method_parameters={args.method: params}, tags=tags)
+    project._library = lib
+    return project
+
+
+def _param_names(method: str) -> list[str]:
+    from .methods import method_class
+    return [p.name for p in method_class(method).PARAMETERS]
+
+
+def _parse_pairs(items: list[str], flag: str, expected: str) -> dict[str, str]:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ChoreoError(f"{flag} {item}: expected {expected}")
+        out[key.strip()] = value.strip()
+    return out
 
 
 def cmd_search(args) -> None:
-    from .search import relevance, search_round
-    song, lib = _song(args), _load_lib(args.library)
+    project = _project(args)
+    song, lib = project.song, project.library
     if not 0 <= args.bar < song.n_bars:
         raise ChoreoError(f"bar {args.bar}: the song has bars 0-{song.n_bars - 1}")
-    from .fill import fits_stretch, stretch_factors
-    bar = song.grid.bars[args.bar]
-    fits = fits_stretch(stretch_factors([bar[1] - bar[0]], lib.features.duration))[0]
-    result = search_round(lib, relevance(song.bar_rms, args.bar, lib), [lib.index(i) for i in args.shown],
-                          [lib.index(i) for i in args.like], args.round, args.count, args.rho, fits)
-    data = {"bar": args.bar, "round": result.round, "tau": result.tau, "diversity": result.diversity,
+    project.rho, project.count = args.rho, args.count
+    project.likes = {args.bar: list(args.like)}
+    project.feedback = {args.bar: {"round": args.round, "shown": list(args.shown)}}
+    for i in args.like + args.shown:
+        lib.index(i)
+    result = project.search(args.bar)
+    data = {"bar": args.bar, "method": args.method, "round": result.round, "tau": result.tau,
+            "diversity": result.diversity,
             "candidates": [{"id": lib.segments[m].id, "score": s} for m, s in zip(result.candidates, result.scores)]}
     text = [f"bar {args.bar}, round {result.round} (tau {result.tau:.3f}), diversity {result.diversity:.3f}"]
     text += [f"  {c['id']}  score {c['score']:.3f}" for c in data["candidates"]]
     _emit(args, data, "\n".join(text))
 
 
-def _parse_pins(pins: list[str], lib) -> dict[int, int]:
+def _parse_pins(pins: list[str], lib) -> dict[int, str]:
     out = {}
     for p in pins:
         bar, sep, seg = p.partition("=")
         if not sep or not bar.strip().isdigit():
             raise ChoreoError(f"--pin {p}: expected BAR=SEGMENT_ID, e.g. 3=dance:12")
-        out[int(bar)] = lib.index(seg.strip())
+        lib.index(seg.strip())
+        out[int(bar)] = seg.strip()
     return out
 
 
 def cmd_generate(args) -> None:
     from .fileio import atomic_write_text
     from .motion.bvh import write_bvh
-    from .stitch import assemble
-    song, lib = _song(args), _load_lib(args.library)
-    filler = _filler(args, song, lib)
-    plan = filler.solve(_parse_pins(args.pin, lib))
-    bars = song.grid.bars
-    dance, seams = assemble(lib, plan.segments, bars, fps=args.fps, duration=song.features.duration)
+    project = _project(args)
+    song, lib = project.song, project.library
+    pins = _parse_pins(args.pin, lib)
+    for q in pins:
+        if not 0 <= q < song.n_bars:
+            raise ChoreoError(f"--pin {q}=...: the song has bars 0-{song.n_bars - 1}")
+    project.pins = pins
+    plan = project.generate()
+    dance, seams = project.dance(fps=args.fps)
     notes = write_bvh(args.out, dance)
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
     if args.plan_json:
-        data = plan.to_json(bars)
+        data = plan.to_json()
         data.update({"song": str(args.song), "library": lib.source, "tempo": song.grid.tempo})
         atomic_write_text(args.plan_json, json.dumps(data, indent=2) + "\n")
     pinned = sum(p.pinned for p in plan.placements)
-    print(f"{args.out}: {song.n_bars} bars ({pinned} pinned), {dance.n_frames} frames at {dance.fps:g} fps, "
-          f"total cost {plan.total_cost:.4f}")
+    print(f"{args.out}: method {plan.method}, {song.n_bars} bars, {len(plan.placements)} placements "
+          f"({pinned} pinned), {dance.n_frames} frames at {dance.fps:g} fps, total cost {plan.total_cost:.4f}")
     from .quality import evaluate
     print(_metrics_text(evaluate(dance, lib.roles, song.grid.beats, seams)))
+
+
+def cmd_methods(args) -> None:
+    from .methods import describe_methods
+    methods = describe_methods()
+    lines = []
+    for m in methods:
+        lines.append(f"{m['name']}: {m['title']}" + (f" (unavailable: {m['unavailable']})" if m["unavailable"] else ""))
+        lines.append(f"    {m['summary']}")
+        lines += [f"    {p['name']} = {p['default']!r}  {p['help']}" for p in m["parameters"]]
+    _emit(args, {"methods": methods}, "\n".join(lines))
 
 
 def _metrics_text(metrics: dict) -> str:
@@ -156,11 +206,18 @@ def cmd_evaluate(args) -> None:
     song = analyze_song(args.audio, beats_per_bar=args.beats_per_bar)
     seams = None
     if args.plan:
+        from .plan import Plan
         try:
-            bars = json.loads(Path(args.plan).read_text())["bars"]
-            seams = np.ceil(np.array([b["start"] for b in bars[1:]]) * motion.fps - 1e-9).astype(int)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+            data = json.loads(Path(args.plan).read_text())
+        except (OSError, ValueError) as exc:
             raise ChoreoError(f"{args.plan}: not a plan JSON ({exc})") from None
+        if isinstance(data, dict) and "placements" not in data and isinstance(data.get("bars"), list):
+            starts = [b.get("start") if isinstance(b, dict) else None for b in data["bars"]]
+        else:
+            starts = [p.start for p in Plan.from_json(data, str(args.plan)).placements]
+        if not all(isinstance(t, (int, float)) for t in starts):
+            raise ChoreoError(f"{args.plan}: every bar needs a numeric 'start'")
+        seams = np.ceil(np.array(starts[1:], float) * motion.fps - 1e-9).astype(int)
     metrics = evaluate(motion, roles, song.grid.beats, seams)
     _emit(args, metrics, f"{args.dance} against {args.audio}:\n" + _metrics_text(metrics))
 
@@ -185,13 +242,14 @@ def cmd_render(args) -> None:
 def cmd_demo(args) -> None:
     from resources.demo import demo_song
     out = Path(args.out)
-    args.song, args.library, args.pin, args.beta, args.seed = demo_song(), None, [], 0.5, 0
+    args.song, args.library, args.pin, args.beta, args.seed = demo_song(), None, [], None, None
     args.beats_per_bar, args.fps, args.plan_json, args.bpm = 4, None, str(out.with_suffix(".plan.json")), None
+    args.method, args.param, args.tag = "authoring", [], []
     cmd_generate(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .fill import DEFAULT_BETA
+    from .methods import DEFAULT_METHOD, METHODS
     from .search import DEFAULT_COUNT, DEFAULT_RHO
     p = argparse.ArgumentParser(prog="choreo", description="Choreograph a dance to a song from a motion library.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -217,7 +275,17 @@ def build_parser() -> argparse.ArgumentParser:
     a = sub.add_parser("analyze", help="tempo, beats, bars and per-bar climax of a song")
     song_args(a)
     a.add_argument("--json", action="store_true")
+    a.add_argument("--novelty", action="store_true", help="also the audio novelty curve, boundaries and segments")
     a.set_defaults(fn=cmd_analyze)
+
+    m = sub.add_parser("methods", help="the generation methods with their parameters and defaults")
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(fn=cmd_methods)
+
+    def method_args(q):
+        q.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS))
+        q.add_argument("--param", nargs="*", default=[], metavar="KEY=VALUE", help="a parameter of the method")
+        q.add_argument("--tag", nargs="*", default=[], metavar="KEY=VALUE", help="only dances with this tag")
 
     s = sub.add_parser("search", help="one relevance-feedback round for a bar")
     song_args(s)
@@ -229,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--count", type=int, default=DEFAULT_COUNT)
     s.add_argument("--rho", type=float, default=DEFAULT_RHO)
     s.add_argument("--json", action="store_true")
+    method_args(s)
     s.set_defaults(fn=cmd_search)
 
     g = sub.add_parser("generate", help="fill every bar and write the dance as BVH")
@@ -236,10 +305,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--library", help="a library file or folder (default: the built-in demo)")
     g.add_argument("--out", required=True)
     g.add_argument("--pin", nargs="*", default=[], metavar="BAR=ID")
-    g.add_argument("--beta", type=float, default=DEFAULT_BETA)
-    g.add_argument("--seed", type=int, default=0, help="breaks exact cost ties")
+    g.add_argument("--beta", type=float, help="the authoring method's beta (same as --param beta=B)")
+    g.add_argument("--seed", type=int, help="the method's seed (random walk; ties of the authoring fill)")
     g.add_argument("--fps", type=float, help="frame rate of the BVH (default: the library's)")
     g.add_argument("--plan-json")
+    method_args(g)
     g.set_defaults(fn=cmd_generate)
 
     e = sub.add_parser("evaluate", help="beat, seam and foot-skating metrics of a dance")
@@ -267,6 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    logging.basicConfig(format="choreo: %(message)s", level=logging.INFO, stream=sys.stderr)
     try:
         args.fn(args)
     except ChoreoError as exc:

@@ -44,20 +44,29 @@ def _unit(a: np.ndarray) -> np.ndarray:
 
 
 def connect_costs(f: SegmentFeatures, chunk: int = 2048) -> np.ndarray:
-    """C_connect [M, M] (float32), row A (from), column B (to).
+    """C_connect [M, M] (float32) between every pair of library segments, row A (from), column B (to)."""
+    return connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate, chunk)
+
+
+def connect_cost_matrix(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: np.ndarray,
+                        entry_rate: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """C_connect [A, B] (float32) from poses A (their last frame) to poses B (their first frame).
+
+    exit_dir, exit_rate : [A, L, 3] link directions v_l(i^A) and rates v_l'(i^A)
+    entry_dir, entry_rate : [B, L, 3] the same at j^B
 
     Per link, every dot product with h(v(j^B) - v(i^A)) expands into matrix
-    products (e.g. (e_B - x_A) . r_A = e_B . r_A - x_A . r_A), so no [M, M, L, 3]
+    products (e.g. (e_B - x_A) . r_A = e_B . r_A - x_A . r_A), so no [A, B, L, 3]
     array is ever formed.
     """
-    M = len(f.exit_dir)
-    X, E = _unit(f.exit_dir).astype(np.float32), _unit(f.entry_dir).astype(np.float32)
-    RA, RB = _unit(f.exit_rate).astype(np.float32), _unit(f.entry_rate).astype(np.float32)
+    NA, NB = len(exit_dir), len(entry_dir)
+    X, E = _unit(exit_dir).astype(np.float32), _unit(entry_dir).astype(np.float32)
+    RA, RB = _unit(exit_rate).astype(np.float32), _unit(entry_rate).astype(np.float32)
     g = LINK_WEIGHTS.astype(np.float32)
-    out = np.empty((M, M), dtype=np.float32)
-    for a0 in range(0, M, chunk):
-        a = slice(a0, min(a0 + chunk, M))
-        s = np.zeros((a.stop - a.start, M), dtype=np.float32)
+    out = np.empty((NA, NB), dtype=np.float32)
+    for a0 in range(0, NA, chunk):
+        a = slice(a0, min(a0 + chunk, NA))
+        s = np.zeros((a.stop - a.start, NB), dtype=np.float32)
         for l in range(X.shape[1]):
             x, e, ra, rb = X[a, l], E[:, l], RA[a, l], RB[:, l]
             xe = x @ e.T
@@ -71,6 +80,15 @@ def connect_costs(f: SegmentFeatures, chunk: int = 2048) -> np.ndarray:
     return out
 
 
+def library_connect(lib: Library) -> np.ndarray:
+    """``connect_costs`` of a library, computed once per library object (it does not depend on the song)."""
+    cached = getattr(lib, "_connect_costs", None)
+    if cached is None:
+        cached = connect_costs(lib.features)
+        lib._connect_costs = cached
+    return cached
+
+
 def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
     """[K, M] time-stretch factor of segment m resized to bar q."""
     return np.asarray(bar_durations)[:, None] / np.asarray(segment_durations)[None, :]
@@ -81,7 +99,9 @@ def fits_stretch(factor: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Placement:
+class BarChoice:
+    """The fill's choice for one bar and its cost terms."""
+
     bar: int
     segment: int
     segment_id: str
@@ -93,22 +113,15 @@ class Placement:
 
 
 @dataclass(frozen=True)
-class Plan:
-    placements: list[Placement]
+class Fill:
+    """One segment per bar with the objective it reaches."""
+
+    choices: list[BarChoice]
     total_cost: float
-    beta: float
 
     @property
     def segments(self) -> np.ndarray:
-        return np.array([p.segment for p in self.placements])
-
-    def to_json(self, bars: np.ndarray) -> dict:
-        return {"bars": [{"index": p.bar, "start": float(bars[p.bar, 0]), "end": float(bars[p.bar, 1]),
-                          "segment": p.segment_id, "pinned": p.pinned, "stretch_factor": p.stretch_factor,
-                          "cost": {"connect": p.connect, "music": p.music, "stretch": p.stretch}}
-                         for p in self.placements],
-                "total_cost": self.total_cost, "beta": self.beta,
-                "objective": "sum over bars of beta*connect + (1-beta)*music + stretch"}
+        return np.array([c.segment for c in self.choices])
 
 
 @dataclass
@@ -121,6 +134,7 @@ class Filler:
     bar_durations : [K] seconds
     connect : [M, M] C_connect; computed from the library when not given (the
         costly part, reusable across songs)
+    allowed : [M] bool, segments that may fill free bars (e.g. a tag filter); pins are exempt
     """
 
     lib: Library
@@ -129,6 +143,7 @@ class Filler:
     beta: float = DEFAULT_BETA
     stretch_weight: float = DEFAULT_STRETCH_WEIGHT
     connect: np.ndarray | None = None
+    allowed: np.ndarray | None = None
     _runs: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -139,6 +154,8 @@ class Filler:
         self.factor = stretch_factors(self.bar_durations, f.duration)
         self.stretch = np.abs(np.log2(self.factor))
         self.fits = fits_stretch(self.factor)
+        if self.allowed is not None:
+            self.fits &= np.asarray(self.allowed, bool)[None, :]
         node = (1 - self.beta) * self.music + self.stretch_weight * self.stretch
         self.node = np.where(self.fits, node, np.inf).astype(np.float32)
         self.edge = (self.beta * self.connect).astype(np.float32)
@@ -149,7 +166,8 @@ class Filler:
             q = int(empty[0])
             raise LibraryError(
                 f"the library is too small for this song: bar {q} ({self.bar_durations[q]:.2f} s) is fitted by "
-                f"{int(self.fits[q].sum())} segments within stretch {STRETCH_MIN}-{STRETCH_MAX}; "
+                f"{int(self.fits[q].sum())} segments within stretch {STRETCH_MIN}-{STRETCH_MAX}"
+                f"{' and the tag filter' if self.allowed is not None else ''}; "
                 "add dances near this tempo or correct the song's tempo")
 
     @property
@@ -184,7 +202,7 @@ class Filler:
         self._runs[key] = (path, best)
         return path, best
 
-    def solve(self, pins: dict[int, int] | None = None) -> Plan:
+    def solve(self, pins: dict[int, int] | None = None) -> Fill:
         """The minimum-cost plan with ``pins`` (bar -> segment index) fixed."""
         pins = dict(pins or {})
         K = self.n_bars
@@ -202,8 +220,8 @@ class Filler:
                 segments[lo + 1:hi] = path
         return self.plan_of(segments, set(fixed))
 
-    def plan_of(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> Plan:
-        """The Plan and its costs for a given segment per bar (pinned bars may exceed the stretch range)."""
+    def plan_of(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> Fill:
+        """The Fill and its costs for a given segment per bar (pinned bars may exceed the stretch range)."""
         K = self.n_bars
         bars = np.arange(K)
         connect = np.zeros(K)
@@ -218,6 +236,28 @@ class Filler:
             if q not in pinned and not self.fits[q, segments[q]]:
                 total = float("inf")
         ids = [s.id for s in self.lib.segments]
-        return Plan([Placement(int(q), int(segments[q]), ids[segments[q]], int(q) in pinned, float(connect[q]),
+        return Fill([BarChoice(int(q), int(segments[q]), ids[segments[q]], int(q) in pinned, float(connect[q]),
                                float(music[q]), float(stretch[q]), float(self.factor[q, segments[q]]))
-                     for q in bars], total, self.beta)
+                     for q in bars], total)
+
+
+def layered_shortest_path(node: list[np.ndarray], edge: list[np.ndarray]) -> tuple[list[int], float]:
+    """The cheapest choice of one node per layer, exactly (dynamic programming).
+
+    node : K arrays [n_k], the cost of each candidate of layer k
+    edge : K - 1 arrays [n_k, n_{k+1}], the cost of going from a candidate of layer k to one of k + 1
+
+    Returns the chosen index per layer and the total cost (inf when no finite path exists).
+    """
+    cost = np.asarray(node[0], float)
+    back = []
+    for k in range(1, len(node)):
+        total = cost[:, None] + edge[k - 1]
+        arg = np.argmin(total, axis=0)
+        back.append(arg)
+        cost = total[arg, np.arange(total.shape[1])] + node[k]
+    path = [int(np.argmin(cost))]
+    best = float(cost[path[0]])
+    for arg in reversed(back):
+        path.append(int(arg[path[-1]]))
+    return path[::-1], best

@@ -12,6 +12,7 @@ ratio of skeleton scales, their bone offsets replaced by the reference's.
 from __future__ import annotations
 
 import json
+import logging
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -28,11 +29,15 @@ from .motion.kinematics import drop_static_root, joint_positions, resample
 from .motion.roles import find_roles, mirror_pairs
 from .motion.skeleton import Motion, Skeleton
 from .music.analysis import analyze_song
+from .music.features import N_FEATURES, song_frame_features
 from .music.grid import BarGrid, grid_from_tempo, make_grid
+from .plan import Placement
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
-LIBRARY_VERSION = b"library-1"
+# library-2: each dance keeps the 30-D frame features of its own music (music similarity)
+LIBRARY_VERSION = b"library-2"
 Progress = Callable[[float, str], None]
+log = logging.getLogger("choreo")
 
 
 @dataclass
@@ -45,6 +50,8 @@ class Dance:
     has_music: bool
     mirrored: bool = False
     tags: dict = field(default_factory=dict)
+    music_frames: np.ndarray | None = None  # [F, 30] at core.music.features.frame_rate(); frame 0 = audio time 0
+    music_offset: float = 0.0  # seconds of audio before motion frame 0 (the JSON's audio_offset)
 
 
 @dataclass(frozen=True)
@@ -91,6 +98,7 @@ class Library:
     segments: list[Segment]
     features: SegmentFeatures
     source: str = ""
+    build: dict = field(default_factory=dict)  # build_library's options, to rebuild from ``source``
 
     def __post_init__(self) -> None:
         self._by_id = {s.id: i for i, s in enumerate(self.segments)}
@@ -111,12 +119,56 @@ class Library:
     def dance_of(self, m: int) -> Dance:
         return self.dances[self.segments[m].dance]
 
+    def dance_index(self, name: str, mirrored: bool = False) -> int:
+        for i, d in enumerate(self.dances):
+            if d.name == name and d.mirrored == mirrored:
+                return i
+        raise LibraryError(f"no dance '{name}'{' (mirrored)' if mirrored else ''} in the library")
+
+    def segment_span(self, m: int) -> tuple[float, float]:
+        """Source seconds [start, end) of segment m in its dance."""
+        s = self.segments[m]
+        return s.start / self.fps, s.stop / self.fps
+
+    def segment_placement(self, m: int, start: float, end: float, pinned: bool = False,
+                          cost: dict | None = None) -> Placement:
+        """Segment m stretched uniformly onto the song span [start, end)."""
+        s = self.segments[m]
+        d = self.dances[s.dance]
+        a, b = self.segment_span(m)
+        return Placement(float(start), float(end), d.name, d.mirrored, a, b, segment=s.id, pinned=pinned,
+                         cost=dict(cost or {}))
+
+    def pose_features(self, dance: int, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Link directions and rates [n, L, 3] of dance ``dance`` at source seconds ``times`` [n]
+        (what the connect cost compares at a join)."""
+        motion = self.dances[dance].motion
+        dt = 1.0 / motion.fps
+        t = np.asarray(times, float)
+        around = resample(motion, np.stack([t - dt, t, t + dt], axis=1).ravel())
+        v, _ = link_directions(joint_positions(around), self.roles, motion.fps)
+        v = v.reshape(len(t), 3, *v.shape[1:])
+        return v[:, 1], (v[:, 2] - v[:, 0]) / (2 * dt)
+
+    def music_of(self, dance: int) -> np.ndarray | None:
+        return self.dances[dance].music_frames
+
     def similarity(self, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
         """Sim [len(rows), len(cols)] in [0, 1]: exp(-|shape_a - shape_b|^2 / sim_scale)."""
         a = self.features.shape[rows]
         b = self.features.shape if cols is None else self.features.shape[cols]
         d2 = (a ** 2).sum(1)[:, None] + (b ** 2).sum(1)[None, :] - 2 * a @ b.T
         return np.exp(-np.maximum(d2, 0) / self.features.sim_scale)
+
+
+def tag_mask(lib: Library, tags: dict[str, str]) -> np.ndarray:
+    """[M] bool: segments whose dance carries every ``key: value`` of ``tags``."""
+    keep = np.array([all(str(d.tags.get(k)) == str(v) for k, v in tags.items()) for d in lib.dances])
+    if not keep.any():
+        have = sorted({f"{k}={v}" for d in lib.dances for k, v in d.tags.items()})
+        raise LibraryError(f"no dance of the library has the tags {', '.join(f'{k}={v}' for k, v in tags.items())}"
+                           f"; tags present: {', '.join(have) or 'none'}")
+    return keep[np.array([s.dance for s in lib.segments], int)]
 
 
 def _sidecar(bvh: Path) -> tuple[Path | None, dict]:
@@ -282,9 +334,11 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
             raise
         except ChoreoError as exc:
             raise LibraryError(str(exc) if str(f) in str(exc) else f"{f}: {exc}") from None
+        music = song_frame_features(audio) if audio is not None else None
         variants = [(motion, False)] + ([(mirror_motion(motion), True)] if mirror else [])
         for variant, mirrored in variants:
-            dance = Dance(f.stem, variant, grid, audio is not None, mirrored, dict(meta.get("tags", {})))
+            dance = Dance(f.stem, variant, grid, audio is not None, mirrored, dict(meta.get("tags", {})),
+                          music, float(meta.get("audio_offset", 0.0)))
             segs = _cut(len(dances), f.stem, grid, variant.n_frames, fps, "m" if mirrored else "")
             if segs:
                 dances.append(dance)
@@ -292,7 +346,8 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
                 parts.append(_dance_features(dance, segs, roles, climax, rms))
     if len(segments) < 2:
         raise LibraryError(f"{folder}: yields {len(segments)} bar segments; at least 2 are needed")
-    lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder))
+    lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder),
+                  {"bpm": bpm, "mirror": mirror, "beats_per_bar": beats_per_bar})
     report(1.0, f"{len(segments)} segments from {len(files)} files")
     if use_cache:
         save_library(cached, lib)
@@ -329,20 +384,36 @@ def save_library(path: str | os.PathLike, lib: Library) -> None:
                         "mirrored": d.mirrored, "tags": d.tags, "beats_per_bar": d.grid.beats_per_bar,
                         "first_downbeat": d.grid.first_downbeat} for d in lib.dances],
             "segments": [[s.id, s.dance, s.bar, s.start, s.stop, s.duration] for s in lib.segments],
-            "sim_scale": lib.features.sim_scale}
+            "sim_scale": lib.features.sim_scale, "build": lib.build,
+            "music": [{"frames": 0 if d.music_frames is None else len(d.music_frames), "offset": d.music_offset,
+                       "present": d.music_frames is not None} for d in lib.dances]}
     arrays = {k: v for k, v in lib.features.__dict__.items() if isinstance(v, np.ndarray)}
     arrays["rotations"] = np.concatenate([d.motion.rotations for d in lib.dances]).astype(np.float32)
     arrays["root"] = np.concatenate([d.motion.translations[:, 0] for d in lib.dances])
     arrays["beats"] = np.concatenate([d.grid.beats for d in lib.dances])
     arrays["n_beats"] = np.array([len(d.grid.beats) for d in lib.dances])
+    arrays["music_frames"] = np.concatenate([np.zeros((0, N_FEATURES), np.float32)]
+                                            + [d.music_frames for d in lib.dances if d.music_frames is not None])
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
 
 
-def load_library(path: str | os.PathLike) -> Library:
-    """Read a library file written by ``save_library``."""
+def open_library(path: str | os.PathLike, progress: Progress | None = None) -> Library:
+    """A library file, or a folder of dances imported on the fly (cached)."""
+    p = Path(path)
+    if p.is_dir():
+        return build_library(p, progress=progress)
+    return load_library(p, progress)
+
+
+def load_library(path: str | os.PathLike, progress: Progress | None = None) -> Library:
+    """Read a library file written by ``save_library``.
+
+    A file of an older format is rebuilt from the folder it was built from, when
+    that folder is still there (and saved back in place); otherwise refused.
+    """
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -351,7 +422,7 @@ def load_library(path: str | os.PathLike) -> Library:
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise LibraryError(f"{path}: not a Choreo Studio library ({exc})") from None
     if meta.get("version") != LIBRARY_VERSION.decode():
-        raise LibraryError(f"{path}: library format {meta.get('version')} is not {LIBRARY_VERSION.decode()}; rebuild it")
+        return _rebuild(path, meta, progress)
     s = meta["skeleton"]
     sk = Skeleton(s["names"], np.array(s["parents"], dtype=int), np.array(s["offsets"]),
                   [tuple(c) for c in s["channels"]], {int(k): np.array(v) for k, v in s["end_sites"].items()})
@@ -360,15 +431,34 @@ def load_library(path: str | os.PathLike) -> Library:
     beats, n_beats = arrays.pop("beats"), arrays.pop("n_beats")
     frame_ends = np.cumsum([d["frames"] for d in meta["dances"]])
     beat_ends = np.cumsum(n_beats)
+    music_frames, music = arrays.pop("music_frames"), meta["music"]
+    music_ends = np.cumsum([m["frames"] for m in music])
     dances = []
     for i, d in enumerate(meta["dances"]):
         a, b = (frame_ends[i - 1] if i else 0), frame_ends[i]
         translations = np.broadcast_to(sk.offsets, (b - a, sk.n_joints, 3)).copy()
         translations[:, 0] = root[a:b]
         grid = BarGrid(beats[(beat_ends[i - 1] if i else 0):beat_ends[i]], d["beats_per_bar"], d["first_downbeat"])
+        frames = music_frames[music_ends[i] - music[i]["frames"]:music_ends[i]] if music[i]["present"] else None
         dances.append(Dance(d["name"], Motion(sk, fps, rotations[a:b], translations), grid,
-                            d["has_music"], d["mirrored"], d["tags"]))
+                            d["has_music"], d["mirrored"], d["tags"], frames, float(music[i]["offset"])))
     segments = [Segment(i, int(dn), int(bar), int(a), int(b), float(du)) for i, dn, bar, a, b, du in meta["segments"]]
     features = SegmentFeatures(sim_scale=float(meta["sim_scale"]), **arrays)
     return Library(sk, {k: int(v) for k, v in meta["roles"].items()}, fps, dances, segments, features,
-                   meta.get("source", str(path)))
+                   meta.get("source", str(path)), dict(meta.get("build") or {}))
+
+
+def _rebuild(path: Path, meta: dict, progress: Progress | None) -> Library:
+    """An older library file rebuilt from its source folder, or a LibraryError saying why it cannot be."""
+    found, want = meta.get("version"), LIBRARY_VERSION.decode()
+    source = Path(str(meta.get("source") or ""))
+    if not meta.get("source") or not source.is_dir():
+        raise LibraryError(f"{path}: library format {found} is older than {want} and its source folder "
+                           f"'{meta.get('source')}' is not there to rebuild it from; import the dances again")
+    build = meta.get("build") or {"bpm": None, "mirror": any(d.get("mirrored") for d in meta.get("dances", [])),
+                                  "beats_per_bar": (meta.get("dances") or [{}])[0].get("beats_per_bar", 4)}
+    log.warning("%s: library format %s is older than %s; rebuilding it from %s", path, found, want, source)
+    lib = build_library(source, bpm=build.get("bpm"), mirror=bool(build.get("mirror")),
+                        beats_per_bar=int(build.get("beats_per_bar") or 4), progress=progress)
+    save_library(path, lib)
+    return lib

@@ -3,17 +3,25 @@
 The document knows nothing of Qt. Views subscribe with ``project.subscribe(fn)``
 and are called with an event name ("pins", "likes", "grid", "parameters",
 "plan", "feedback", "song", "library") after every change. Every user edit is a
-Command pushed on ``project.history``, so it can be undone and redone.
+Command pushed on ``project.history``, so it can be undone and redone. The
+command line and the studio make dances through the same ``Project``.
 
-File format (``.choreo``, JSON): ``{"format": "choreo-project", "version": 1,
-"song": path, "library": path or null (the demo), "grid": {"beats_per_bar",
-"first_downbeat" (s or null), "tempo_factor"}, "pins": {bar: segment id},
-"likes": {bar: [ids]}, "feedback": {bar: {"round", "shown": [ids]}},
-"parameters": {"beta", "rho", "count", "stretch_weight"}, "plan": [id per bar] or null}``.
-Paths are stored as given and, for relinking, also relative to the project file.
+File format (``.choreo``, JSON), version 2: ``{"format": "choreo-project",
+"version": 2, "song": path, "library": path or null (the demo), "grid":
+{"beats_per_bar", "first_downbeat" (s or null), "tempo_factor", "bpm" (a tempo
+hint or null)}, "pins": {bar: segment id}, "likes": {bar: [ids]}, "feedback":
+{bar: {"round", "shown": [ids]}}, "search": {"rho", "count"}, "method": name,
+"method_parameters": {method: {name: value}}, "tags": {key: value}, "plan":
+the plan JSON of ``core.plan`` or null}``. Paths are stored as given and, for
+relinking, also relative to the project file. Version 1 files load: their
+``parameters`` become the search settings and the authoring method's
+parameters, their plan of one segment id per bar becomes placements.
+Pins are bars in the document (the studio's unit); methods receive them as
+spans of the song (``core.plan.Pin``).
 """
 from __future__ import annotations
 
+import copy
 import json
 import os
 from dataclasses import dataclass, field
@@ -24,13 +32,14 @@ import numpy as np
 
 from .errors import ChoreoError
 from .fileio import atomic_write_text
-from .fill import DEFAULT_BETA, DEFAULT_STRETCH_WEIGHT, Filler, Plan
-from .library import Library, load_library
+from .library import Library, open_library, tag_mask
+from .methods import DEFAULT_METHOD, Method, Request, make_method, method_class
 from .music.analysis import SongAnalysis, analyze_song
-from .search import DEFAULT_COUNT, DEFAULT_RHO, SearchResult, relevance, search_round
+from .plan import Pin, Placement, Plan, PlanError
+from .search import DEFAULT_COUNT, DEFAULT_RHO, SearchResult, search_round
 
 FORMAT = "choreo-project"
-VERSION = 1
+VERSION = 2
 
 
 class ProjectError(ChoreoError):
@@ -44,14 +53,16 @@ class Project:
     beats_per_bar: int = 4
     first_downbeat: float | None = None
     tempo_factor: float = 1.0
+    bpm: float | None = None
     pins: dict[int, str] = field(default_factory=dict)
     likes: dict[int, list[str]] = field(default_factory=dict)
     feedback: dict[int, dict] = field(default_factory=dict)
-    beta: float = DEFAULT_BETA
     rho: float = DEFAULT_RHO
     count: int = DEFAULT_COUNT
-    stretch_weight: float = DEFAULT_STRETCH_WEIGHT
-    plan_ids: list[str] | None = None
+    method: str = DEFAULT_METHOD
+    method_parameters: dict[str, dict] = field(default_factory=dict)
+    tags: dict[str, str] = field(default_factory=dict)
+    saved_plan: dict | list | None = None
     path: str | None = None
 
     def __post_init__(self) -> None:
@@ -61,8 +72,7 @@ class Project:
         self._song: SongAnalysis | None = None
         self._song_key: tuple | None = None
         self._library: Library | None = None
-        self._filler: Filler | None = None
-        self._connect: np.ndarray | None = None
+        self._methods: dict[str, Method] = {}
         self.plan: Plan | None = None
         self._dance = None
 
@@ -71,12 +81,12 @@ class Project:
         self._listeners.append(fn)
 
     def changed(self, event: str) -> None:
-        if event in ("grid", "parameters", "song", "library"):
-            self._filler = None
+        if event in ("parameters", "library"):
+            self._methods.clear()
         if event == "song":
             self._raw_song = self._song = None
         if event == "library":
-            self._library, self._connect = None, None
+            self._library = None
         for fn in list(self._listeners):
             fn(event)
 
@@ -86,9 +96,9 @@ class Project:
         if self._library is None:
             if self.library_path is None:
                 from resources.demo import demo_library_path
-                self._library = load_library(demo_library_path())
+                self._library = open_library(demo_library_path())
             else:
-                self._library = load_library(self.library_path)
+                self._library = open_library(self.library_path)
         return self._library
 
     @property
@@ -97,7 +107,7 @@ class Project:
         key = (self.beats_per_bar, self.first_downbeat, self.tempo_factor)
         if self._song is None or self._song_key != key:
             if self._raw_song is None:
-                self._raw_song = analyze_song(self.song_path, self.beats_per_bar)
+                self._raw_song = analyze_song(self.song_path, self.beats_per_bar, bpm=self.bpm)
             grid = self._raw_song.grid.with_meter(self.beats_per_bar)
             if self.first_downbeat is not None:
                 grid = grid.with_meter(first_downbeat=int(np.argmin(np.abs(grid.beats - self.first_downbeat))))
@@ -106,68 +116,110 @@ class Project:
             self._song, self._song_key = self._raw_song.regrid(grid), key
         return self._song
 
-    @property
-    def filler(self) -> Filler:
-        if self._filler is None:
-            song = self.song
-            bars = song.grid.bars
-            self._filler = Filler(self.library, song.bar_climax, bars[:, 1] - bars[:, 0], self.beta,
-                                  self.stretch_weight, self._connect)
-            self._connect = self._filler.connect
-        return self._filler
+    def parameters_of(self, method: str | None = None) -> dict:
+        """The parameters of ``method`` (default: the current one), defaults filled in."""
+        name = method or self.method
+        return {p.name: self.method_parameters.get(name, {}).get(p.name, p.default)
+                for p in method_class(name).PARAMETERS}
 
-    def pin_indices(self) -> dict[int, int]:
-        lib = self.library
-        return {q: lib.index(i) for q, i in self.pins.items() if q < self.song.n_bars}
+    def method_object(self, name: str | None = None) -> Method:
+        """The generation method with the document's parameters (kept, with what it caches)."""
+        name = name or self.method
+        if name not in self._methods:
+            self._methods[name] = make_method(name, self.method_parameters.get(name, {}))
+        return self._methods[name]
+
+    def request(self) -> Request:
+        """What the method is asked: the song, the library, the pins as spans, the tag filter."""
+        song, lib = self.song, self.library
+        bars = song.grid.bars
+        pins = [Pin(float(bars[q, 0]), float(bars[q, 1]), seg) for q, seg in sorted(self.pins.items())
+                if q < song.n_bars]
+        return Request(song, lib, pins, tag_mask(lib, self.tags) if self.tags else None)
 
     # -- operations ----------------------------------------------------------------------------------
     def generate(self) -> Plan:
-        """Fill every unpinned bar (the exact fill); the plan is kept on the document."""
+        """Make the dance with the current method, every pin kept; the plan is kept on the document."""
         return self.set_plan(self.compute_plan())
 
     def compute_plan(self) -> Plan:
-        """The fill for the current pins, without changing the document (safe in a worker thread
+        """The current method's plan, without changing the document (safe in a worker thread
         while the document is not edited; it only fills caches)."""
-        return self.filler.solve(self.pin_indices())
+        return self.method_object().generate(self.request())
 
     def set_plan(self, plan: Plan) -> Plan:
         self.plan = plan
-        self.plan_ids = [p.segment_id for p in plan.placements]
+        self.saved_plan = None
         self._dance = None
         self.changed("plan")
         return plan
 
-    def dance(self):
+    def dance(self, fps: float | None = None):
         """(Motion, seam frames) of the current plan stitched on the song, or None without a plan."""
         if self.plan is None:
             return None
-        if self._dance is None:
+        if self._dance is None or fps is not None:
             from .stitch import assemble
-            self._dance = assemble(self.library, self.plan.segments, self.song.grid.bars,
-                                   duration=self.song.features.duration)
+            dance = assemble(self.library, self.plan, fps=fps, duration=self.song.features.duration)
+            if fps is not None:
+                return dance
+            self._dance = dance
         return self._dance
 
+    def bar_placement(self, bar: int) -> Placement | None:
+        """The placement that dances the middle of ``bar``."""
+        if self.plan is None:
+            return None
+        a, b = self.song.grid.bars[bar]
+        return self.plan.placements[self.plan.index_at(0.5 * (a + b))]
+
     def restore_plan(self) -> Plan | None:
-        """The saved plan re-costed on the current song and library, or None when it no longer fits."""
-        if not self.plan_ids or len(self.plan_ids) != self.song.n_bars:
+        """The saved plan on the current song and library, or None when it no longer fits them."""
+        saved = self.saved_plan
+        if not saved:
             return None
-        lib = self.library
-        try:
-            segments = np.array([lib.index(i) for i in self.plan_ids])
-        except ChoreoError:
-            return None
-        self.plan = self.filler.plan_of(segments, set(self.pins))
-        self._dance = None
-        return self.plan
+        bars = self.song.grid.bars
+        if isinstance(saved, list):  # version 1: one segment id per bar
+            if len(saved) != len(bars):
+                return None
+            lib = self.library
+            try:
+                segments = np.array([lib.index(i) for i in saved])
+                plan = self.method_object("authoring").plan_of_segments(self.request(), segments, set(self.pins))
+            except ChoreoError:
+                return None
+        else:
+            try:
+                plan = Plan.from_json(saved)
+                self._check_plan(plan)
+            except ChoreoError:
+                return None
+        self.plan, self._dance = plan, None
+        return plan
+
+    def _check_plan(self, plan: Plan) -> None:
+        bars, lib = self.song.grid.bars, self.library
+        if abs(plan.start - bars[0, 0]) > 1e-3 or abs(plan.end - bars[-1, 1]) > 1e-3:
+            raise PlanError("the plan does not span the song's bars")
+        for i, p in enumerate(plan.placements):
+            d = lib.dances[lib.dance_index(p.dance, p.mirrored)]
+            if p.source_end > d.motion.duration + 1e-3:
+                raise PlanError(f"placement {i}: source_end {p.source_end} is past the end of {p.dance}")
+            if p.segment is not None:
+                lib.index(p.segment)
 
     def search(self, bar: int) -> SearchResult:
-        """The next feedback round of ``bar`` with its current likes; records what it showed."""
+        """The next feedback round of ``bar`` with its current likes; records what it showed.
+
+        The current method says where the round starts from (its relevance and
+        admissible segments): loudness for the authoring fill, the nearest music
+        cluster for music similarity."""
         lib = self.library
         state = self.feedback.setdefault(bar, {"round": 0, "shown": []})
         shown = [lib.index(i) for i in state["shown"]]
         liked = [lib.index(i) for i in self.likes.get(bar, [])]
-        result = search_round(lib, relevance(self.song.bar_rms, bar, lib), shown, liked, state["round"],
-                              self.count, self.rho, self.filler.fits[bar])
+        rel, allowed = self.method_object().candidates(self.request(), bar)
+        result = search_round(lib, rel, shown, liked, state["round"], self.count, self.rho, allowed)
         state["shown"] = state["shown"] + [lib.segments[m].id for m in result.candidates]
         state["round"] += 1
         self.changed("feedback")
@@ -185,17 +237,18 @@ class Project:
             except ValueError:
                 return None
 
+        plan = self.plan.to_json() if self.plan is not None else self.saved_plan
         return {"format": FORMAT, "version": VERSION,
                 "song": str(self.song_path), "song_relative": rel(self.song_path),
                 "library": self.library_path, "library_relative": rel(self.library_path),
                 "grid": {"beats_per_bar": self.beats_per_bar, "first_downbeat": self.first_downbeat,
-                         "tempo_factor": self.tempo_factor},
+                         "tempo_factor": self.tempo_factor, "bpm": self.bpm},
                 "pins": {str(k): v for k, v in sorted(self.pins.items())},
                 "likes": {str(k): v for k, v in sorted(self.likes.items())},
                 "feedback": {str(k): v for k, v in sorted(self.feedback.items())},
-                "parameters": {"beta": self.beta, "rho": self.rho, "count": self.count,
-                               "stretch_weight": self.stretch_weight},
-                "plan": self.plan_ids}
+                "search": {"rho": self.rho, "count": self.count},
+                "method": self.method, "method_parameters": copy.deepcopy(self.method_parameters),
+                "tags": dict(self.tags), "plan": plan}
 
     def save(self, path: str | os.PathLike | None = None) -> None:
         """Write the project as JSON, atomically."""
@@ -210,12 +263,13 @@ class Project:
         path = Path(path)
         try:
             data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise ProjectError(f"{path}: cannot read project ({exc})") from None
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise ProjectError(f"{path}: not a Choreo Studio project")
-        if data.get("version", 0) > VERSION:
-            raise ProjectError(f"{path}: made by a newer Choreo Studio (version {data['version']})")
+        version = data.get("version", 0)
+        if not isinstance(version, int) or version > VERSION:
+            raise ProjectError(f"{path}: made by a newer Choreo Studio (version {version})")
 
         def locate(key: str) -> str | None:
             p, relp = data.get(key), data.get(f"{key}_relative")
@@ -225,17 +279,37 @@ class Project:
             return str(moved) if moved.exists() else p
 
         try:
-            grid, params = data.get("grid", {}), data.get("parameters", {})
+            grid = data.get("grid", {})
+            if version < 2:
+                params = data.get("parameters", {})
+                search = params
+                method, method_parameters = DEFAULT_METHOD, {"authoring": {
+                    k: params[k] for k in ("beta", "stretch_weight") if k in params}}
+            else:
+                search = data.get("search", {})
+                method, method_parameters = str(data.get("method", DEFAULT_METHOD)), data.get("method_parameters", {})
+            if not isinstance(method_parameters, dict):
+                raise ProjectError(f"{path}: field 'method_parameters' must be an object")
+            for name, values in method_parameters.items():
+                make_method(name, values)  # a MethodError names the method and the parameter
+            method_class(method)
+            plan = data.get("plan")
+            if isinstance(plan, dict):
+                Plan.from_json(plan, "field 'plan'")
+            elif plan is not None and not (isinstance(plan, list) and all(isinstance(i, str) for i in plan)):
+                raise ProjectError(f"{path}: field 'plan' must be a plan object, a list of segment ids, or null")
             return cls(song_path=locate("song"), library_path=locate("library"),
                        beats_per_bar=int(grid.get("beats_per_bar", 4)), first_downbeat=grid.get("first_downbeat"),
-                       tempo_factor=float(grid.get("tempo_factor", 1.0)),
+                       tempo_factor=float(grid.get("tempo_factor", 1.0)), bpm=grid.get("bpm"),
                        pins={int(k): str(v) for k, v in data.get("pins", {}).items()},
                        likes={int(k): list(v) for k, v in data.get("likes", {}).items()},
                        feedback={int(k): dict(v) for k, v in data.get("feedback", {}).items()},
-                       beta=float(params.get("beta", DEFAULT_BETA)), rho=float(params.get("rho", DEFAULT_RHO)),
-                       count=int(params.get("count", DEFAULT_COUNT)),
-                       stretch_weight=float(params.get("stretch_weight", DEFAULT_STRETCH_WEIGHT)),
-                       plan_ids=data.get("plan"), path=str(path))
+                       rho=float(search.get("rho", DEFAULT_RHO)), count=int(search.get("count", DEFAULT_COUNT)),
+                       method=method, method_parameters={k: dict(v) for k, v in method_parameters.items()},
+                       tags={str(k): str(v) for k, v in data.get("tags", {}).items()},
+                       saved_plan=plan, path=str(path))
+        except ChoreoError as exc:
+            raise ProjectError(f"{path}: {exc}") from None
         except (TypeError, ValueError, AttributeError) as exc:
             raise ProjectError(f"{path}: malformed project ({exc})") from None
 
@@ -255,20 +329,15 @@ class SetField:
     _old: dict = field(default_factory=dict)
 
     def do(self, project: Project) -> None:
-        self._old = {k: _copy(getattr(project, k)) for k in self.values}
+        self._old = {k: copy.deepcopy(getattr(project, k)) for k in self.values}
         for k, v in self.values.items():
-            setattr(project, k, _copy(v))
+            setattr(project, k, copy.deepcopy(v))
         project.changed(self.event)
 
     def undo(self, project: Project) -> None:
         for k, v in self._old.items():
             setattr(project, k, v)
         project.changed(self.event)
-
-
-def _copy(v):
-    return {k: list(x) if isinstance(x, list) else x for k, x in v.items()} if isinstance(v, dict) else \
-        list(v) if isinstance(v, list) else v
 
 
 def set_pin(project: Project, bar: int, segment_id: str | None) -> SetField:
@@ -286,7 +355,7 @@ def clear_pins(project: Project) -> SetField:
 
 
 def toggle_like(project: Project, bar: int, segment_id: str) -> SetField:
-    likes = _copy(project.likes)
+    likes = copy.deepcopy(project.likes)
     current = likes.get(bar, [])
     likes[bar] = [i for i in current if i != segment_id] if segment_id in current else current + [segment_id]
     return SetField({"likes": likes}, "likes", f"Like {segment_id}")
@@ -299,11 +368,35 @@ def set_grid(project: Project, beats_per_bar: int | None = None, first_downbeat:
     return SetField(values, "grid", "Correct the beat grid")
 
 
+SEARCH_PARAMETERS = ("rho", "count")
+
+
 def set_parameters(project: Project, **values) -> SetField:
-    unknown = set(values) - {"beta", "rho", "count", "stretch_weight"}
+    """Change search settings (rho, count) and parameters of the current method, checked."""
+    own = {p.name: p for p in method_class(project.method).PARAMETERS}
+    unknown = set(values) - set(own) - set(SEARCH_PARAMETERS)
     if unknown:
-        raise ProjectError(f"unknown parameters {sorted(unknown)}")
-    return SetField(values, "parameters", "Change " + ", ".join(values))
+        raise ProjectError(f"unknown parameters {sorted(unknown)} for method {project.method}")
+    fields = {k: v for k, v in values.items() if k in SEARCH_PARAMETERS}
+    mine = {k: own[k].check(v, project.method) for k, v in values.items() if k in own}
+    if mine:
+        params = copy.deepcopy(project.method_parameters)
+        params.setdefault(project.method, {}).update(mine)
+        fields["method_parameters"] = params
+    return SetField(fields, "parameters", "Change " + ", ".join(values))
+
+
+def set_method(project: Project, name: str) -> SetField:
+    """Choose the generation method (its parameters are kept per method)."""
+    make_method(name, project.method_parameters.get(name, {}))
+    return SetField({"method": name}, "parameters", f"Use method {name}")
+
+
+def set_tags(project: Project, tags: dict[str, str]) -> SetField:
+    """Restrict search and generation to dances with these tags (empty: every dance)."""
+    if tags:
+        tag_mask(project.library, tags)  # raises when no dance has them
+    return SetField({"tags": dict(tags)}, "parameters", "Filter dances by tag" if tags else "Clear the tag filter")
 
 
 class History:

@@ -44,9 +44,9 @@ def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp
     w.grid.set_button.click()
     assert w.project.pins == {2: chosen}
     w.generate_action.trigger()
-    qtbot.waitUntil(lambda: not w.busy and w.project.plan.placements[2].segment_id == chosen, timeout=30000)
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan.placements[2].segment == chosen, timeout=30000)
     plan = w.project.plan
-    assert plan.placements[2].pinned and all(p.segment_id for p in plan.placements)
+    assert plan.placements[2].pinned and all(p.segment for p in plan.placements)
     assert w.timeline.labels[2] == chosen and 2 in w.timeline.pinned
 
     w.undo.undo()  # the pin
@@ -61,16 +61,37 @@ def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp
     w.project.path = str(path)
     assert w.save() and w.windowTitle() == "Choreo Studio - mine"
     saved = json.loads(path.read_text())
-    assert saved["pins"] == {"2": chosen} and saved["plan"] == w.project.plan_ids
+    assert saved["pins"] == {"2": chosen} and saved["plan"] == w.project.plan.to_json()
 
     w.open_path(str(path))
     qtbot.waitUntil(lambda: w.ready, timeout=60000)
     assert w.project.to_json() == saved
-    assert w.project.plan_ids == saved["plan"]
+    assert w.project.plan.to_json() == saved["plan"]
 
     out = tmp_path / "dance.bvh"
     w.export_bvh(str(out))
     assert read_bvh(out).n_frames == w.project.dance()[0].n_frames
+
+
+def test_choosing_another_method_regenerates_with_the_pins_kept(window, qtbot):
+    w = window
+    pinned = w.project.library.segments[9].id
+    w.select_bar(1)
+    w.grid.selected = pinned
+    w.grid.set_button.click()
+    combo = w.inspector.method
+    index = combo.findData("random")
+    combo.setCurrentIndex(index)
+    combo.activated.emit(index)
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan is not None and w.project.plan.method == "random",
+                    timeout=30000)
+    assert w.project.method == "random" and w.project.plan.placements[1].segment == pinned
+    assert not w.inspector.beta.isEnabled()
+    w.undo.undo()
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan.method == "authoring", timeout=30000)
+    assert combo.currentData() == "authoring" and w.project.pins == {1: pinned}
+    w.undo.undo()
+    assert w.undo.isClean()
 
 
 def test_viewport_shows_the_dancer(window, qtbot):

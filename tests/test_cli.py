@@ -35,7 +35,7 @@ def test_generate_with_pins_writes_bvh_and_plan(demo_song_path, demo_lib_file, t
            "--plan-json", plan, "--beta", "0.6")
     data = json.loads(plan.read_text())
     assert data["bars"][3]["segment"] == seg and data["bars"][3]["pinned"]
-    assert all(b["segment"] for b in data["bars"]) and data["beta"] == 0.6
+    assert all(b["segment"] for b in data["bars"]) and data["parameters"]["beta"] == 0.6 and data["method"] == "authoring"
     assert {"connect", "music", "stretch"} <= set(data["bars"][1]["cost"])
     motion = read_bvh(out)
     assert motion.duration >= data["bars"][-1]["end"] - 1 / motion.fps

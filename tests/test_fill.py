@@ -39,13 +39,13 @@ def test_fill_is_as_cheap_as_brute_force(demo_library, seed, pins):
     f = small_filler(demo_library, seed=seed)
     plan = f.solve(pins)
     assert plan.total_cost == pytest.approx(brute_force(f, pins), rel=1e-5)
-    assert all(plan.placements[q].segment == m and plan.placements[q].pinned for q, m in pins.items())
+    assert all(plan.choices[q].segment == m and plan.choices[q].pinned for q, m in pins.items())
 
 
 def test_total_cost_is_the_sum_of_the_reported_terms(demo_library):
     f = small_filler(demo_library)
     plan = f.solve({})
-    terms = sum(f.beta * p.connect + (1 - f.beta) * p.music + f.stretch_weight * p.stretch for p in plan.placements)
+    terms = sum(f.beta * p.connect + (1 - f.beta) * p.music + f.stretch_weight * p.stretch for p in plan.choices)
     assert plan.total_cost == pytest.approx(terms)
 
 
@@ -102,4 +102,4 @@ def test_bars_outside_the_stretch_range_take_no_free_segment(demo_library):
     d = demo_library.features.duration
     f = Filler(demo_library, np.zeros(K), np.full(K, float(np.median(d))))
     plan = f.solve({})
-    assert all(0.5 <= p.stretch_factor <= 2.0 for p in plan.placements)
+    assert all(0.5 <= p.stretch_factor <= 2.0 for p in plan.choices)

@@ -17,7 +17,7 @@ def test_generate_keeps_pins_and_fills_every_other_bar(project):
     seg = project.library.segments[7].id
     project.history.push(set_pin(project, 2, seg))
     plan = project.generate()
-    assert plan.placements[2].segment_id == seg and plan.placements[2].pinned
+    assert plan.placements[2].segment == seg and plan.placements[2].pinned
     assert len(plan.placements) == project.song.n_bars
     assert sum(p.pinned for p in plan.placements) == 1
 
@@ -27,8 +27,8 @@ def test_undo_and_redo_restore_pins_likes_and_parameters(project):
     project.history.push(set_pin(project, 1, seg))
     project.history.push(toggle_like(project, 1, seg))
     project.history.push(set_parameters(project, beta=0.8))
-    assert project.pins == {1: seg} and project.likes == {1: [seg]} and project.beta == 0.8
-    assert project.history.undo() and project.beta == 0.5
+    assert project.pins == {1: seg} and project.likes == {1: [seg]} and project.parameters_of()["beta"] == 0.8
+    assert project.history.undo() and project.parameters_of()["beta"] == 0.5
     assert project.history.undo() and project.likes == {}
     assert project.history.undo() and project.pins == {}
     assert not project.history.undo()
@@ -72,7 +72,7 @@ def test_save_and_load_give_the_same_document(project, tmp_path):
     again = Project.load(path)
     again._library = project.library
     assert again.to_json() == project.to_json()
-    assert [p.segment_id for p in again.restore_plan().placements] == project.plan_ids
+    assert again.restore_plan().to_json() == project.plan.to_json()
 
 
 def test_saving_never_leaves_a_partial_file(project, tmp_path, monkeypatch):

@@ -4,7 +4,7 @@ import pytest
 
 from core.fill import Filler
 from core.motion.kinematics import joint_positions
-from core.stitch import assemble
+from core.stitch import assemble, bar_placements
 
 
 @pytest.fixture(scope="module")
@@ -13,7 +13,8 @@ def dance(demo_library, demo_song_path):
     song = analyze_song(demo_song_path)
     bars = song.grid.bars
     plan = Filler(demo_library, song.bar_climax, bars[:, 1] - bars[:, 0]).solve({})
-    motion, seams = assemble(demo_library, plan.segments, bars, duration=song.features.duration)
+    motion, seams = assemble(demo_library, bar_placements(demo_library, plan.segments, bars),
+                             duration=song.features.duration)
     return motion, seams, bars, song
 
 
@@ -34,8 +35,9 @@ def test_seams_are_no_jumpier_than_the_motion_inside_bars(dance, demo_library):
 
 def test_unblended_concatenation_would_jump(demo_library, dance):
     motion, seams, bars, _ = dance
-    raw, _ = assemble(demo_library, np.array([0, 60, 120]), bars[:3], transition=0.0)
-    smooth, s2 = assemble(demo_library, np.array([0, 60, 120]), bars[:3])
+    placements = bar_placements(demo_library, [0, 60, 120], bars[:3])
+    raw, _ = assemble(demo_library, placements, join="cut")
+    smooth, s2 = assemble(demo_library, placements)
     jump = lambda m, s: np.linalg.norm(np.diff(joint_positions(m), axis=0), axis=-1).max(axis=1)[s - 1].max()
     assert jump(smooth, s2) < jump(raw, s2)
 
