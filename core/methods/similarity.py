@@ -194,49 +194,23 @@ class Similarity(Method):
         return np.array(out, int)
 
     def align(self, request: Request, model: Model, units: Units, u: int, start: float, end: float,
-              song_curve: np.ndarray) -> list[tuple[float, float, float, float]]:
-        """Unit u of the library aligned to the song span [start, end): (target start, target end,
-        source start, source end) pieces, more than one where the unit is repeated."""
-        lib = request.library
-        d = lib.dances[int(units.dance[u])]
+              song_curve: np.ndarray) -> list[tuple]:
+        """Unit u of the library aligned to the song span [start, end): pieces (target start, target
+        end, source start, source end, warp), more than one where the unit is repeated."""
         a, b = units.span[u]
-        length = end - start
         if self.params["unit"] == "bar":
-            return [(start, end, a, b)]
-        ratio = fold_tempo_ratio(request.song.grid.tempo / max(d.grid.tempo, 1e-6))
-        need = length * ratio
-        unit_len = b - a
+            return [(start, end, a, b, {"kind": "uniform"})]
+        d = request.library.dances[int(units.dance[u])]
+        curve = model.curves[int(units.dance[u])]
         rate = frame_rate()
-        # source lags that put a source bar line (or beat) on the song unit's first one
-        marks = d.grid.downbeats if self.params["snap_to_bars"] else d.grid.beats
-        song_marks = request.bars[:, 0] if self.params["snap_to_bars"] else request.song.grid.beats
-        first = song_marks[song_marks >= start - 1e-6]
-        lead = (first[0] - start) * ratio if len(first) and first[0] < end else 0.0
-        offsets = np.mod(marks[(marks >= a - 1e-6) & (marks < b)] - a - lead, unit_len)
-        if len(offsets) == 0:
-            offsets = np.array([0.0])
-        n = max(1, int(round(length * rate)))
+        n = max(1, int(round((end - start) * rate)))
         ref = song_curve[int(start * rate):int(start * rate) + n]
         ref = np.pad(ref, (0, n - len(ref)))
-        fits_inside = offsets[offsets + need <= unit_len + 1e-6] if unit_len >= need else np.array([])
-        choices = fits_inside if len(fits_inside) else offsets
-        # the candidate's novelty at the song's frame rate, looped, in song time
-        curve = model.curves[int(units.dance[u])]
-        steps = np.arange(n + int(np.ceil(unit_len / ratio * rate)) + 1) * ratio / rate
-        src = a + np.mod(steps, unit_len) + d.music_offset
-        cand = np.interp(src * rate, np.arange(len(curve)), curve)
-        lags = np.round(choices / ratio * rate).astype(int)
-        lag = best_lag(ref, cand, lags)
-        offset = choices[int(np.argmin(np.abs(lags - lag)))]
-        pieces, t, s = [], start, a + offset
-        while t < end - 1e-9:
-            take = min((b - s) / ratio, end - t)
-            if take <= 1e-9:
-                s = a
-                continue
-            pieces.append((t, t + take, s, s + take * ratio))
-            t, s = t + take, a
-        return pieces
+        song_bars = request.bars[(request.bars[:, 0] >= start - 1e-6) & (request.bars[:, 1] <= end + 1e-6)]
+        source_bars = d.grid.bars[(d.grid.bars[:, 0] >= a - 1e-6) & (d.grid.bars[:, 1] <= b + 1e-6)]
+        if self.params["snap_to_bars"] and len(song_bars) and len(source_bars):
+            return _align_bars(song_bars, source_bars, ref, curve, d.music_offset, start, rate)
+        return _align_tempo(request, d, a, b, start, end, ref, curve, rate)
 
     # -- the method ------------------------------------------------------------------------------
     def generate(self, request: Request) -> Plan:
@@ -306,8 +280,8 @@ class Similarity(Method):
             connect = float(nodes[k][j] - self.params["music_weight"] * dist[j]) if k == 0 else float(edges[k - 1][path[k - 1], j])
             d = lib.dances[int(units.dance[cands[j]])]
             segment = int(units.segment[cands[j]])
-            for t0, t1, s0, s1 in aligned[j]:
-                out.append(Placement(float(t0), float(t1), d.name, d.mirrored, float(s0), float(s1),
+            for t0, t1, s0, s1, warp in aligned[j]:
+                out.append(Placement(float(t0), float(t1), d.name, d.mirrored, float(s0), float(s1), warp,
                                      segment=lib.segments[segment].id if segment >= 0 else None,
                                      cost={"connect": connect, "music": float(dist[j]),
                                            "cluster": float(units.label[cands[j]])}))
@@ -340,8 +314,9 @@ class Similarity(Method):
             cost = cost + connect_cost_matrix(*exit_pose, *entry)[0]
         j = int(np.argmin(cost))
         d = lib.dances[int(units.dance[cands[j]])]
-        t0, t1, s0, s1 = aligned[j]
+        t0, t1, s0, s1, _ = aligned[j]
         segment = int(units.segment[cands[j]])
+        # live: the first piece of the alignment, played at its own rate over the whole span
         return Placement(start, end, d.name, d.mirrored, s0, s0 + (s1 - s0) * (end - start) / (t1 - t0),
                          segment=lib.segments[segment].id if segment >= 0 else None,
                          cost={"music": float(dist[j]), "cluster": float(units.label[cands[j]])})
@@ -362,6 +337,67 @@ class Similarity(Method):
         allowed = np.zeros(len(lib), bool)
         allowed[units.segment[members]] = True
         return rel, allowed & fits
+
+
+def _align_bars(song_bars: np.ndarray, source_bars: np.ndarray, ref: np.ndarray, curve: np.ndarray,
+                offset: float, start: float, rate: float) -> list[tuple]:
+    """Song bar r danced by source bar (k + r) mod n, k the bar lag whose warped novelty curve
+    correlates best with the song's ``ref`` (frames from ``start``); bar lines map onto bar lines."""
+    m, n = len(song_bars), len(source_bars)
+    t = start + np.arange(len(ref)) / rate
+    r = np.clip(np.searchsorted(song_bars[:, 0], t, side="right") - 1, 0, m - 1)
+    u = np.clip((t - song_bars[r, 0]) / (song_bars[r, 1] - song_bars[r, 0]), 0, 1)
+    centred = ref - ref.mean()
+    scores = []
+    for k in range(n):
+        src = source_bars[(k + r) % n]
+        times = src[:, 0] + u * (src[:, 1] - src[:, 0]) + offset
+        scores.append(np.interp(times * rate, np.arange(len(curve)), curve) @ centred)
+    k = int(np.argmax(scores))
+    pieces, r0 = [], 0
+    for r1 in range(1, m + 1):
+        if r1 == m or (k + r1) % n == 0:
+            idx = (k + np.arange(r0, r1)) % n
+            target = list(song_bars[r0:r1, 0]) + [song_bars[r1 - 1, 1]]
+            source = list(source_bars[idx, 0]) + [source_bars[idx[-1], 1]]
+            warp = {"kind": "beats", "target": [float(x) for x in target], "source": [float(x) for x in source]} \
+                if r1 - r0 > 1 else {"kind": "uniform"}
+            pieces.append((target[0], target[-1], source[0], source[-1], warp))
+            r0 = r1
+    return pieces
+
+
+def _align_tempo(request: Request, d, a: float, b: float, start: float, end: float, ref: np.ndarray,
+                 curve: np.ndarray, rate: float) -> list[tuple]:
+    """Source span [a, b) at the song's tempo, shifted by the novelty cross-correlation lag among
+    lags that put a source beat on the span's first song beat; repeated when too short."""
+    ratio = fold_tempo_ratio(request.song.grid.tempo / max(d.grid.tempo, 1e-6))
+    need, unit_len = (end - start) * ratio, b - a
+    beats = request.song.grid.beats
+    first = beats[(beats >= start - 1e-6) & (beats < end)]
+    lead = (first[0] - start) * ratio if len(first) else 0.0
+    offsets = np.mod(d.grid.beats[(d.grid.beats >= a - 1e-6) & (d.grid.beats < b)] - a - lead, unit_len)
+    if len(offsets) == 0:
+        offsets = np.array([0.0])
+    inside = offsets[offsets + need <= unit_len + 1e-6]
+    choices = inside if len(inside) else offsets
+    steps = np.arange(len(ref) + int(np.ceil(unit_len / ratio * rate)) + 1) * ratio / rate
+    cand = np.interp((a + np.mod(steps, unit_len) + d.music_offset) * rate, np.arange(len(curve)), curve)
+    lags = np.round(choices / ratio * rate).astype(int)
+    lag = best_lag(ref, cand, lags)
+    s = a + choices[int(np.argmin(np.abs(lags - lag)))]
+    pieces, t = [], start
+    while t < end - 1e-9:
+        take = min((b - s) / ratio, end - t)
+        if take > 1e-9:
+            pieces.append([t, t + take, s, s + take * ratio, {"kind": "uniform"}])
+            t += take
+        s = a
+    if len(pieces) > 1 and pieces[-1][1] - pieces[-1][0] < 0.25:
+        # a sliver of a repeat is not worth a seam: the piece before it stretches over it
+        sliver = pieces.pop()
+        pieces[-1][1] = sliver[1]
+    return [tuple(p) for p in pieces]
 
 
 def _kmeans(vectors: np.ndarray, per_cluster: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ from scipy.ndimage import median_filter
 from scipy.signal import find_peaks
 
 KERNEL = 64          # frames: 4 s at 16 frames/s
-DELTA = 0.1          # absolute part of the threshold (the curve is scaled to a maximum of 1)
+DELTA = 0.05         # absolute part of the threshold (see novelty_curve for the curve's scale)
 LAMBDA = 1.0         # weight of the local median
 WINDOW = 128         # frames of the local median: 8 s
 MIN_GAP = 2.0        # seconds between boundaries
@@ -27,7 +27,7 @@ MIN_GAP = 2.0        # seconds between boundaries
 
 @dataclass(frozen=True)
 class Novelty:
-    """curve [F] in [0, 1] at ``rate`` frames/s (frame i: the change at i / rate s); boundaries [B] s."""
+    """curve [F] at ``rate`` frames/s (frame i: the change at i / rate s); boundaries [B] s."""
 
     curve: np.ndarray
     rate: float
@@ -54,7 +54,9 @@ def checkerboard_kernel(size: int = KERNEL) -> np.ndarray:
 
 
 def novelty_curve(frames: np.ndarray, kernel: int = KERNEL) -> np.ndarray:
-    """Foote novelty [F] in [0, 1] of frame vectors [F, D] (ideally normalised per dimension)."""
+    """Foote novelty [F] in [0, 1] of frame vectors [F, D] (ideally normalised per dimension).
+
+    About 0.5 where two internally steady passages that are unlike each other meet."""
     F = len(frames)
     if F < 2:
         return np.zeros(F)
@@ -74,9 +76,9 @@ def novelty_curve(frames: np.ndarray, kernel: int = KERNEL) -> np.ndarray:
         b = np.arange(a, 2 * half)
         w = K[a, b] * np.where(b == a, 1.0, 2.0)
         curve += band[a:a + F, b - a] @ w
-    curve = np.maximum(curve, 0)
-    top = curve.max()
-    return curve / top if top > 0 else curve
+    # scaled by the kernel's mass: 1 would be identical halves that are opposite to each other,
+    # so the threshold's delta means the same on every song
+    return np.maximum(curve, 0) / np.abs(K).sum()
 
 
 def novelty_boundaries(curve: np.ndarray, rate: float, delta: float = DELTA, lam: float = LAMBDA,
