@@ -50,6 +50,44 @@ def test_search_shows_new_candidates_for_each_round(demo_song_path, demo_lib_fil
     assert second["tau"] == pytest.approx(0.95)
 
 
+def test_methods_lists_every_method_with_parameters():
+    out = json.loads(choreo("methods", "--json").stdout)
+    names = [m["name"] for m in out["methods"]]
+    assert names[:3] == ["authoring", "similarity", "random"]
+    similarity = out["methods"][1]
+    assert {p["name"]: p["default"] for p in similarity["parameters"]}["unit"] == "novelty"
+
+
+@pytest.mark.parametrize("method", ["similarity", "random"])
+def test_generate_with_another_method_keeps_the_pin(method, demo_song_path, demo_lib_file, tmp_path):
+    info = json.loads(choreo("library", "info", demo_lib_file, "--json").stdout)
+    seg = info["segments"][30]["id"]
+    out, plan = tmp_path / "dance.bvh", tmp_path / "plan.json"
+    choreo("generate", demo_song_path, "--library", demo_lib_file, "--out", out, "--pin", f"5={seg}",
+           "--plan-json", plan, "--method", method, "--param", "seed=2", "--tag", "demo=True")
+    data = json.loads(plan.read_text())
+    assert data["method"] == method and data["parameters"]["seed"] == 2
+    pinned = [p for p in data["placements"] if p["pinned"]]
+    assert [p["segment"] for p in pinned] == [seg]
+    assert read_bvh(out).n_frames > 0
+
+
+def test_search_by_music_similarity_and_bad_method_parameters(demo_song_path, demo_lib_file):
+    found = json.loads(choreo("search", demo_song_path, "--library", demo_lib_file, "--bar", 4, "--method",
+                              "similarity", "--json").stdout)
+    assert found["method"] == "similarity" and len(found["candidates"]) == 6
+    proc = choreo("generate", demo_song_path, "--out", "x.bvh", "--method", "similarity", "--param", "unit=beat",
+                  check=False)
+    assert proc.returncode == 1 and "parameter unit" in proc.stderr
+
+
+def test_analyze_novelty_gives_curve_boundaries_and_segments(demo_song_path):
+    out = json.loads(choreo("analyze", demo_song_path, "--novelty", "--json").stdout)
+    nov = out["novelty"]
+    assert nov["curve_hz"] == pytest.approx(16.0, rel=1e-3) and len(nov["boundaries"]) >= 3
+    assert nov["segments"][0][0] == 0.0 and nov["segments"][-1][1] == pytest.approx(out["duration"])
+
+
 def test_library_build_and_info(tmp_path, demo_library):
     from core.motion.bvh import write_bvh
     folder = tmp_path / "dances"
