@@ -80,6 +80,20 @@ def connect_cost_matrix(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: 
     return out
 
 
+def connect_cost_pairs(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: np.ndarray,
+                       entry_rate: np.ndarray) -> np.ndarray:
+    """C_connect [n] of n pairs: from pose i (arrays [n, L, 3] at its last frame) to pose i of the
+    entry arrays (at its first frame), by the definition term by term."""
+    x, e = _unit(exit_dir), _unit(entry_dir)
+    gap = e - x
+    n2 = (gap * gap).sum(-1, keepdims=True)
+    # the matrix form's convention: links that barely move (|e - x| <= 1e-3) have no direction
+    d = np.where(n2 > 1e-6, gap / np.sqrt(np.maximum(n2, 1e-12)), 0.0)
+    s_pose = (x * e).sum(-1)
+    s_move = np.maximum((d * _unit(exit_rate)).sum(-1), 0) * np.maximum((d * _unit(entry_rate)).sum(-1), 0)
+    return 1.0 / np.maximum((s_pose + s_move) @ LINK_WEIGHTS, EPS) ** 2
+
+
 def library_connect(lib: Library) -> np.ndarray:
     """``connect_costs`` of a library, computed once per library object (it does not depend on the song)."""
     cached = getattr(lib, "_connect_costs", None)

@@ -139,19 +139,24 @@ class Library:
         return Placement(float(start), float(end), d.name, d.mirrored, a, b, segment=s.id, pinned=pinned,
                          cost=dict(cost or {}))
 
-    def pose_features(self, dance: int, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Link directions and rates [n, L, 3] of dance ``dance`` at source seconds ``times`` [n]
-        (what the connect cost compares at a join)."""
-        motion = self.dances[dance].motion
-        dt = 1.0 / motion.fps
+    def pose_features(self, dances: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Link directions and rates [n, L, 3] of dance ``dances[i]`` at source seconds ``times[i]``
+        (what the connect cost compares at a join); one forward-kinematics pass for all."""
+        dances = np.broadcast_to(np.asarray(dances, int), np.shape(times))
         t = np.asarray(times, float)
-        around = resample(motion, np.stack([t - dt, t, t + dt], axis=1).ravel())
-        v, _ = link_directions(joint_positions(around), self.roles, motion.fps)
+        dt = 1.0 / self.fps
+        J = self.skeleton.n_joints
+        rotations, translations = np.zeros((len(t), 3, J, 4)), np.zeros((len(t), 3, J, 3))
+        for d in np.unique(dances):
+            sel = dances == d
+            around = resample(self.dances[d].motion, np.stack([t[sel] - dt, t[sel], t[sel] + dt], axis=1).ravel())
+            rotations[sel] = around.rotations.reshape(-1, 3, J, 4)
+            translations[sel] = around.translations.reshape(-1, 3, J, 3)
+        frames = Motion(self.skeleton, self.fps, rotations.reshape(-1, J, 4), translations.reshape(-1, J, 3))
+        v, _ = link_directions(joint_positions(frames), self.roles, self.fps)
         v = v.reshape(len(t), 3, *v.shape[1:])
         return v[:, 1], (v[:, 2] - v[:, 0]) / (2 * dt)
 
-    def music_of(self, dance: int) -> np.ndarray | None:
-        return self.dances[dance].music_frames
 
     def similarity(self, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
         """Sim [len(rows), len(cols)] in [0, 1]: exp(-|shape_a - shape_b|^2 / sim_scale)."""

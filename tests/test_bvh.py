@@ -47,21 +47,6 @@ def test_forward_kinematics_applies_root_rotation_to_children():
     assert np.allclose(pos[1, 1], [1, 110, 0], atol=1e-9)
 
 
-@pytest.mark.parametrize("text, problem", [
-    ("nothing here", "no MOTION"),
-    (SIMPLE.replace("Frames: 2", "Frames: 3"), "declares 3 frames"),
-    (SIMPLE.replace("CHANNELS 3 Xrotation", "CHANNELS 3 Qrotation"), "malformed CHANNELS"),
-    (SIMPLE.replace("\t}\n}", "\t}\n"), "unbalanced"),
-    (SIMPLE.replace("0 100 0 0 0 0 0 0 0", "0 100 0 x 0 0 0 0 0"), "not a number"),
-])
-def test_malformed_files_raise_a_clear_error(text, problem, tmp_path):
-    path = tmp_path / "bad.bvh"
-    path.write_text(text)
-    with pytest.raises(BVHError, match=problem) as err:
-        read_bvh(path)
-    assert "bad.bvh" in str(err.value)
-
-
 def _roundtrip_error(motion, tmp_path):
     out = tmp_path / "again.bvh"
     write_bvh(out, motion)

@@ -103,3 +103,13 @@ def test_bars_outside_the_stretch_range_take_no_free_segment(demo_library):
     f = Filler(demo_library, np.zeros(K), np.full(K, float(np.median(d))))
     plan = f.solve({})
     assert all(0.5 <= p.stretch_factor <= 2.0 for p in plan.choices)
+
+
+def test_connect_costs_by_matrix_products_equal_the_definition_pair_by_pair(demo_library):
+    from core.fill import connect_cost_pairs
+    f = demo_library.features
+    C = connect_costs(f)
+    rng = np.random.default_rng(1)
+    a, b = rng.integers(0, len(C), 300), rng.integers(0, len(C), 300)
+    direct = connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b])
+    assert np.allclose(C[a, b], direct, rtol=1e-3)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fill import connect_cost_matrix, fits_stretch, stretch_factors
+from ..fill import connect_cost_matrix, connect_cost_pairs, fits_stretch, stretch_factors
 from ..library import Library
 from ..plan import Placement, Plan
 from .authoring import previous_connect
@@ -33,20 +33,11 @@ def connect_threshold(lib: Library, quantile: float) -> float:
         n = min(SAMPLE_PAIRS, M * M)
         a, b = rng.integers(0, M, n), rng.integers(0, M, n)
         keep = a != b
-        cached[quantile] = float(np.quantile(_pair_costs(lib, a[keep], b[keep]), quantile))
+        a, b, f = a[keep], b[keep], lib.features
+        costs = connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b])
+        cached[quantile] = float(np.quantile(costs, quantile))
         lib._connect_quantiles = cached
     return cached[quantile]
-
-
-def _pair_costs(lib: Library, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """C_connect of the pairs (a[i], b[i]), one number each."""
-    f = lib.features
-    out = np.empty(len(a))
-    for i in range(0, len(a), 512):
-        s = slice(i, i + 512)
-        out[s] = np.diagonal(connect_cost_matrix(f.exit_dir[a[s]], f.exit_rate[a[s]], f.entry_dir[b[s]],
-                                                 f.entry_rate[b[s]]))
-    return out
 
 
 class RandomWalk(Method):

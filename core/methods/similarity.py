@@ -264,8 +264,8 @@ class Similarity(Method):
             exit_t = np.array([al[-1][3] - 1.0 / lib.fps for al in aligned])
             layers.append((cands, aligned, dist))
             nodes.append(self.params["music_weight"] * dist)
-            entries.append(self._pose(lib, units.dance[cands], entry_t))
-            exits.append(self._pose(lib, units.dance[cands], exit_t))
+            entries.append(lib.pose_features(units.dance[cands], entry_t))
+            exits.append(lib.pose_features(units.dance[cands], exit_t))
         edges = [connect_cost_matrix(*exits[k], *entries[k + 1]).astype(float) for k in range(len(layers) - 1)]
         f = lib.features
         if before is not None:
@@ -287,16 +287,6 @@ class Similarity(Method):
                                            "cluster": float(units.label[cands[j]])}))
         return out, cost
 
-    @staticmethod
-    def _pose(lib: Library, dances: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Link directions and rates [n, L, 3] of each (dance, source time)."""
-        n, L = len(times), len(lib.features.exit_dir[0])
-        direction, rate = np.zeros((n, L, 3)), np.zeros((n, L, 3))
-        for i in np.unique(dances):
-            sel = dances == i
-            direction[sel], rate[sel] = lib.pose_features(int(i), times[sel])
-        return direction, rate
-
     def step(self, request: Request, previous: Placement | None, start: float, end: float) -> Placement:
         lib = request.library
         model = self.model(lib, request.allowed)
@@ -309,8 +299,8 @@ class Similarity(Method):
         cost = self.params["music_weight"] * dist
         if previous is not None:
             d = lib.dance_index(previous.dance, previous.mirrored)
-            exit_pose = lib.pose_features(d, [previous.source_end - 1.0 / lib.fps])
-            entry = self._pose(lib, units.dance[cands], np.array([al[2] for al in aligned]))
+            exit_pose = lib.pose_features([d], [previous.source_end - 1.0 / lib.fps])
+            entry = lib.pose_features(units.dance[cands], np.array([al[2] for al in aligned]))
             cost = cost + connect_cost_matrix(*exit_pose, *entry)[0]
         j = int(np.argmin(cost))
         d = lib.dances[int(units.dance[cands[j]])]
@@ -403,7 +393,9 @@ def _align_tempo(request: Request, d, a: float, b: float, start: float, end: flo
 def _kmeans(vectors: np.ndarray, per_cluster: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(labels [U], centres [C, D]) of k-means with C = round(U / per_cluster) clusters (at least 1)."""
     from sklearn.cluster import KMeans
-    k = int(np.clip(round(len(vectors) / per_cluster), 1, len(vectors)))
+    # mirrored copies share their music: count distinct vectors, or k-means finds empty clusters
+    distinct = len(np.unique(np.round(vectors, 6), axis=0))
+    k = int(np.clip(round(distinct / per_cluster), 1, distinct))
     if k == 1:
         return np.zeros(len(vectors), int), vectors.mean(axis=0, keepdims=True)
     km = KMeans(n_clusters=k, n_init=4, random_state=seed).fit(vectors)

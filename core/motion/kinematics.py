@@ -99,3 +99,30 @@ def resample(motion: Motion, times: np.ndarray) -> Motion:
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     t = (1 - a) * motion.translations[i0] + a * motion.translations[i1]
     return replace(motion, rotations=q, translations=t)
+
+
+def to_y_up(motion: Motion) -> tuple[Motion, bool]:
+    """The motion standing along +Y, and whether it had to be turned.
+
+    A file is taken as Z-up when, in most frames, its head is further above the
+    pelvis along Z than it is above or below it along Y; it is then turned by -90 degrees about X
+    (Z becomes Y) at the root. Skeletons whose roles cannot be found are left as they are.
+    """
+    from ..errors import ChoreoError
+    from .roles import find_roles
+    try:
+        roles = find_roles(motion.skeleton)
+    except (ChoreoError, KeyError, ValueError, IndexError):
+        return motion, False
+    step = max(1, motion.n_frames // 200)
+    sample = replace(motion, rotations=motion.rotations[::step], translations=motion.translations[::step])
+    pos = joint_positions(sample)
+    up = pos[:, roles["head"]] - pos[:, roles["pelvis"]]
+    if not np.mean(up[:, 2] > np.abs(up[:, 1])) > 0.5:
+        return motion, False
+    turn = Rotation.from_euler("x", -90, degrees=True)
+    rotations = motion.rotations.copy()
+    rotations[:, 0] = (turn * Rotation.from_quat(rotations[:, 0])).as_quat()
+    translations = motion.translations.copy()
+    translations[:, 0] = turn.apply(translations[:, 0])
+    return replace(motion, rotations=rotations, translations=translations), True
