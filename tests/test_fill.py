@@ -114,6 +114,7 @@ def test_connect_costs_by_matrix_products_equal_the_definition_pair_by_pair(demo
     direct = connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b])
     # where a link barely moves across the join (a source continuing into its next bar), the
     # float32 expansion |e|^2 + |x|^2 - 2 e.x cannot resolve the direction of e - x: left out
-    gap = np.linalg.norm(f.entry_dir[b] - f.exit_dir[a], axis=-1).min(axis=1)
-    assert (gap >= 0.01).sum() > 250
-    assert np.allclose(C[a, b][gap >= 0.01], direct[gap >= 0.01], rtol=1e-3)
+    gap = np.linalg.norm(f.entry_dir[b] - f.exit_dir[a], axis=-1)
+    resolved = ((gap < 1e-9) | (gap >= 0.01)).all(axis=1)
+    assert resolved.sum() > 250
+    assert np.allclose(C[a, b][resolved], direct[resolved], rtol=1e-3)
