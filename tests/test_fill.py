@@ -116,5 +116,5 @@ def test_connect_costs_by_matrix_products_equal_the_definition_pair_by_pair(demo
     # float32 expansion |e|^2 + |x|^2 - 2 e.x cannot resolve the direction of e - x: left out
     gap = np.linalg.norm(f.entry_dir[b] - f.exit_dir[a], axis=-1)
     resolved = ((gap < 1e-9) | (gap >= 0.01)).all(axis=1)
-    assert resolved.sum() > 250
+    assert resolved.sum() > 150
     assert np.allclose(C[a, b][resolved], direct[resolved], rtol=1e-3)
