@@ -13,7 +13,8 @@ from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QM
 from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.motion.kinematics import joint_positions, resample
-from core.project import Project, clear_pins, set_grid, set_method, set_parameters, set_pin, toggle_like
+from core.project import (UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
+                          toggle_like)
 
 from .audio import Player
 from .candidates import CandidateGrid
@@ -49,6 +50,7 @@ class MainWindow(QMainWindow):
         super().__init__()
         self.project = project
         self.undo = QUndoStack(self)
+        self.undo.setUndoLimit(UNDO_LIMIT)
         self.player = Player()
         self.selected_bar: int | None = None
         self.candidates_of: dict[int, list[str]] = {}
@@ -457,6 +459,8 @@ class MainWindow(QMainWindow):
             return
         self.replace_project(project)
         self._remember(path)
+        if project.load_warnings:
+            self.error("The project opened, but some of its fields were dropped:\n" + "\n".join(project.load_warnings))
 
     def relink(self, project: Project) -> bool:
         """Ask for files that have moved; False when the user gives up."""

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import checks
 from .errors import ChoreoError
 
 
@@ -230,6 +231,8 @@ def cmd_render(args) -> None:
         w, h = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
         raise ChoreoError(f"--size {args.size}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    if not (16 <= w <= 7680 and 16 <= h <= 4320):
+        raise ChoreoError(f"--size {args.size}: width and height must be within 16x16..7680x4320")
     if args.audio and not Path(args.audio).is_file():
         raise ChoreoError(f"{args.audio}: no such file")
     motion = drop_static_root(read_bvh(args.dance))
@@ -248,9 +251,23 @@ def cmd_demo(args) -> None:
     cmd_generate(args)
 
 
+def ranged(kind: type, lo: float | None = None, hi: float | None = None):
+    """An argparse type: ``kind`` (int or float), finite, within [lo, hi]."""
+    def parse(text: str):
+        try:
+            value = checks.integer(float(text), "value") if kind is int else checks.number(float(text), "value")
+        except (ValueError, checks.FieldError):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a finite number'}")
+        if lo is not None and value < lo or hi is not None and value > hi:
+            raise argparse.ArgumentTypeError(f"{text} is outside {lo}..{hi}")
+        return value
+    parse.__name__ = kind.__name__
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .methods import DEFAULT_METHOD, METHODS
-    from .search import DEFAULT_COUNT, DEFAULT_RHO
+    from .search import DEFAULT_COUNT, DEFAULT_RHO, MAX_COUNT, MIN_COUNT
     p = argparse.ArgumentParser(prog="choreo", description="Choreograph a dance to a song from a motion library.")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -258,9 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = lib.add_parser("build", help="import a folder of BVH dances")
     b.add_argument("dir")
     b.add_argument("--out", required=True)
-    b.add_argument("--bpm", type=float, help="tempo for dances without music or JSON bpm")
+    b.add_argument("--bpm", type=ranged(float, *checks.BPM), help="tempo for dances without music or JSON bpm")
     b.add_argument("--mirror", action="store_true", help="add a left-right mirrored copy of every dance")
-    b.add_argument("--beats-per-bar", type=int, default=4)
+    b.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR), default=4)
     b.set_defaults(fn=cmd_library_build)
     i = lib.add_parser("info", help="dances, skeleton and segments of a library")
     i.add_argument("lib")
@@ -269,8 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     def song_args(q):
         q.add_argument("song")
-        q.add_argument("--beats-per-bar", type=int, default=4)
-        q.add_argument("--bpm", type=float, help="tempo hint for the beat tracker")
+        q.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR), default=4)
+        q.add_argument("--bpm", type=ranged(float, *checks.BPM), help="tempo hint for the beat tracker")
 
     a = sub.add_parser("analyze", help="tempo, beats, bars and per-bar climax of a song")
     song_args(a)
@@ -290,12 +307,12 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("search", help="one relevance-feedback round for a bar")
     song_args(s)
     s.add_argument("--library")
-    s.add_argument("--bar", type=int, required=True)
+    s.add_argument("--bar", type=ranged(int, 0), required=True)
     s.add_argument("--like", nargs="*", default=[])
     s.add_argument("--shown", nargs="*", default=[])
-    s.add_argument("--round", type=int, default=0)
-    s.add_argument("--count", type=int, default=DEFAULT_COUNT)
-    s.add_argument("--rho", type=float, default=DEFAULT_RHO)
+    s.add_argument("--round", type=ranged(int, 0), default=0)
+    s.add_argument("--count", type=ranged(int, MIN_COUNT, MAX_COUNT), default=DEFAULT_COUNT)
+    s.add_argument("--rho", type=ranged(float, 0.0, 1.0), default=DEFAULT_RHO)
     s.add_argument("--json", action="store_true")
     method_args(s)
     s.set_defaults(fn=cmd_search)
@@ -305,9 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--library", help="a library file or folder (default: the built-in demo)")
     g.add_argument("--out", required=True)
     g.add_argument("--pin", nargs="*", default=[], metavar="BAR=ID")
-    g.add_argument("--beta", type=float, help="the authoring method's beta (same as --param beta=B)")
-    g.add_argument("--seed", type=int, help="the method's seed (random walk; ties of the authoring fill)")
-    g.add_argument("--fps", type=float, help="frame rate of the BVH (default: the library's)")
+    g.add_argument("--beta", type=ranged(float, 0.0, 1.0), help="the authoring method's beta (same as --param beta=B)")
+    g.add_argument("--seed", type=ranged(int, 0), help="the method's seed (random walk; ties of the authoring fill)")
+    g.add_argument("--fps", type=ranged(float, 1.0, 1000.0), help="frame rate of the BVH (default: the library's)")
     g.add_argument("--plan-json")
     method_args(g)
     g.set_defaults(fn=cmd_generate)
@@ -315,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", help="beat, seam and foot-skating metrics of a dance")
     e.add_argument("dance")
     e.add_argument("--audio", required=True)
-    e.add_argument("--beats-per-bar", type=int, default=4)
+    e.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR), default=4)
     e.add_argument("--plan", help="the plan JSON of the dance, to measure its seams")
     e.add_argument("--json", action="store_true")
     e.set_defaults(fn=cmd_evaluate)
@@ -325,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--audio")
     r.add_argument("--out", required=True)
     r.add_argument("--size", default="1280x720")
-    r.add_argument("--fps", type=float, default=30.0)
+    r.add_argument("--fps", type=ranged(float, 1.0, 240.0), default=30.0)
     r.add_argument("--camera", choices=["follow", "fixed"], default="follow")
     r.set_defaults(fn=cmd_render)
 

@@ -24,6 +24,7 @@ runs beside it.
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +37,7 @@ EPS = 0.05
 STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
 DEFAULT_STRETCH_WEIGHT = 0.2
+RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
 
 
 def _unit(a: np.ndarray) -> np.ndarray:
@@ -158,7 +160,7 @@ class Filler:
     stretch_weight: float = DEFAULT_STRETCH_WEIGHT
     connect: np.ndarray | None = None
     allowed: np.ndarray | None = None
-    _runs: dict = field(default_factory=dict, repr=False)
+    _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
 
     def __post_init__(self) -> None:
         if self.connect is None:
@@ -192,6 +194,7 @@ class Filler:
         """Best segments for free bars a..b-1 between fixed neighbours (None at the song's ends)."""
         key = (a, b, left, right)
         if key in self._runs:
+            self._runs.move_to_end(key)
             return self._runs[key]
         cost = self.node[a] + (self.edge[left] if left is not None else 0)
         back = []
@@ -214,6 +217,8 @@ class Filler:
         if not np.isfinite(best):
             raise LibraryError(f"no admissible sequence of segments fills bars {a}-{b - 1} between their pins")
         self._runs[key] = (path, best)
+        while len(self._runs) > RUN_CACHE:
+            self._runs.popitem(last=False)
         return path, best
 
     def solve(self, pins: dict[int, int] | None = None) -> Fill:

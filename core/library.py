@@ -14,13 +14,15 @@ from __future__ import annotations
 import json
 import logging
 import os
+import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from . import cache
+from . import cache, checks
+from .checks import FieldError
 from .errors import ChoreoError, HierarchyMismatch, LibraryError
 from .fileio import atomic_write_bytes
 from .motion.bvh import read_bvh
@@ -180,15 +182,41 @@ def _sidecar(bvh: Path) -> tuple[Path | None, dict]:
     audio = next((bvh.with_suffix(ext) for ext in AUDIO_EXTENSIONS + tuple(e.upper() for e in AUDIO_EXTENSIONS)
                   if bvh.with_suffix(ext).is_file()), None)
     meta_path = bvh.with_suffix(".json")
-    meta = {}
-    if meta_path.is_file():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise LibraryError(f"{meta_path}: not valid JSON ({exc})") from None
-        if not isinstance(meta, dict):
-            raise LibraryError(f"{meta_path}: must hold a JSON object")
-    return audio, meta
+    if not meta_path.is_file():
+        return audio, {}
+    try:
+        meta = json.loads(meta_path.read_bytes().decode("utf-8-sig"))
+    except OSError as exc:
+        raise LibraryError(f"{meta_path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise LibraryError(f"{meta_path}: not UTF-8 text (byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise LibraryError(f"{meta_path}: not valid JSON ({exc})") from None
+    try:
+        return audio, check_sidecar(meta)
+    except FieldError as exc:
+        raise LibraryError(f"{meta_path}: {exc}") from None
+
+
+def check_sidecar(meta) -> dict:
+    """A dance's JSON with every field checked (FieldError naming the field otherwise)."""
+    if not isinstance(meta, dict):
+        raise FieldError("must hold a JSON object")
+    known = {"beats_per_bar", "first_downbeat", "bpm", "audio_offset", "tags"}
+    unknown = sorted(set(meta) - known)
+    if unknown:
+        raise FieldError(f"unknown field '{unknown[0]}' (known: {', '.join(sorted(known))})")
+    out = {}
+    if "beats_per_bar" in meta:
+        out["beats_per_bar"] = checks.integer(meta["beats_per_bar"], "beats_per_bar", *checks.BEATS_PER_BAR)
+    if "bpm" in meta:
+        out["bpm"] = checks.number(meta["bpm"], "bpm", *checks.BPM)
+    for key in ("first_downbeat", "audio_offset"):
+        if key in meta:
+            out[key] = checks.number(meta[key], key, -3600.0, 3600.0)
+    if "tags" in meta:
+        out["tags"] = checks.string_map(meta["tags"], "tags")
+    return out
 
 
 def _on_reference(motion: Motion, ref: Skeleton, fps: float) -> Motion:
@@ -229,8 +257,8 @@ def mirror_motion(motion: Motion) -> Motion:
 def _dance_grid(name: str, motion: Motion, audio: Path | None, meta: dict, bpm: float | None,
                 beats_per_bar: int) -> tuple[BarGrid, np.ndarray | None, np.ndarray | None]:
     """The dance's bar grid in motion time, with per-bar climax and RMS when it has music."""
-    bpb = int(meta.get("beats_per_bar", beats_per_bar))
-    offset = float(meta.get("audio_offset", 0.0))
+    bpb = meta.get("beats_per_bar", beats_per_bar)
+    offset = meta.get("audio_offset", 0.0)
     first = meta.get("first_downbeat")
     tempo = meta.get("bpm", bpm)
     if audio is not None:
@@ -242,6 +270,10 @@ def _dance_grid(name: str, motion: Motion, audio: Path | None, meta: dict, bpm: 
         tempo = estimate_motion_tempo(pos, motion.fps, motion.skeleton.scale())
         if tempo is None:
             raise LibraryError(f"{name}: no music, no bpm, and no steady kinematic beat to take a tempo from")
+    bar = 60.0 / float(tempo) * bpb
+    if motion.duration < bar:
+        raise LibraryError(f"{name}: {motion.n_frames} frames = {motion.duration:.2f} s, shorter than one bar "
+                           f"({bpb} beats) at {float(tempo):g} bpm")
     grid = grid_from_tempo(float(tempo), motion.duration, bpb, float(first or 0.0))
     return grid, None, None
 
@@ -342,7 +374,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         music = song_frame_features(audio) if audio is not None else None
         variants = [(motion, False)] + ([(mirror_motion(motion), True)] if mirror else [])
         for variant, mirrored in variants:
-            dance = Dance(f.stem, variant, grid, audio is not None, mirrored, dict(meta.get("tags", {})),
+            dance = Dance(f.stem, variant, grid, audio is not None, mirrored, meta.get("tags", {}),
                           music, float(meta.get("audio_offset", 0.0)))
             segs = _cut(len(dances), f.stem, grid, variant.n_frames, fps, "m" if mirrored else "")
             if segs:
@@ -424,10 +456,20 @@ def load_library(path: str | os.PathLike, progress: Progress | None = None) -> L
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
         meta = json.loads(arrays.pop("meta").tobytes().decode())
-    except (OSError, ValueError, KeyError, EOFError) as exc:
+        if not isinstance(meta, dict):
+            raise ValueError("its header is not an object")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise LibraryError(f"{path}: not a Choreo Studio library ({exc})") from None
     if meta.get("version") != LIBRARY_VERSION.decode():
         return _rebuild(path, meta, progress)
+    try:
+        return _library_from(path, arrays, meta)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise LibraryError(f"{path}: a damaged Choreo Studio library ({type(exc).__name__}: {exc}); "
+                           "import its dances again") from None
+
+
+def _library_from(path: Path, arrays: dict, meta: dict) -> Library:
     s = meta["skeleton"]
     sk = Skeleton(s["names"], np.array(s["parents"], dtype=int), np.array(s["offsets"]),
                   [tuple(c) for c in s["channels"]], {int(k): np.array(v) for k, v in s["end_sites"].items()})

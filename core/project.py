@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,16 +31,19 @@ from typing import Callable
 
 import numpy as np
 
+from . import checks
+from .checks import FieldError
 from .errors import ChoreoError
 from .fileio import atomic_write_text
 from .library import Library, open_library, tag_mask
-from .methods import DEFAULT_METHOD, Method, Request, make_method, method_class
+from .methods import DEFAULT_METHOD, METHODS, Method, Request, make_method, method_class
 from .music.analysis import SongAnalysis, analyze_song
 from .plan import Pin, Placement, Plan, PlanError
-from .search import DEFAULT_COUNT, DEFAULT_RHO, SearchResult, search_round
+from .search import DEFAULT_COUNT, DEFAULT_RHO, MAX_COUNT, MIN_COUNT, SearchResult, search_round
 
 FORMAT = "choreo-project"
 VERSION = 2
+log = logging.getLogger("choreo")
 
 
 class ProjectError(ChoreoError):
@@ -64,6 +68,7 @@ class Project:
     tags: dict[str, str] = field(default_factory=dict)
     saved_plan: dict | list | None = None
     path: str | None = None
+    load_warnings: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.history = History(self)
@@ -260,62 +265,156 @@ class Project:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Project":
+        """Read a project file.
+
+        Unreadable or non-JSON text, another format or a newer version, and a
+        missing song are errors (ProjectError naming the file). Any other bad
+        field is dropped with a warning naming it (``project.load_warnings``, and
+        the ``choreo`` logger), and the rest loads.
+        """
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ProjectError(f"{path}: cannot read project ({exc})") from None
+            data = json.loads(path.read_bytes().decode("utf-8"))
+        except OSError as exc:
+            raise ProjectError(f"{path}: cannot read project ({exc.strerror or exc})") from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ProjectError(f"{path}: not a project file, its text is not JSON ({exc})") from None
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise ProjectError(f"{path}: not a Choreo Studio project")
-        version = data.get("version", 0)
-        if not isinstance(version, int) or version > VERSION:
-            raise ProjectError(f"{path}: made by a newer Choreo Studio (version {version})")
+        version = data.get("version")
+        if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= VERSION:
+            raise ProjectError(f"{path}: project version {version!r} is not one this Choreo Studio reads "
+                               f"(1-{VERSION})")
+        if not isinstance(data.get("song"), str) or not data["song"]:
+            raise ProjectError(f"{path}: field 'song' must name the song file")
 
         def locate(key: str) -> str | None:
             p, relp = data.get(key), data.get(f"{key}_relative")
-            if p is None or Path(p).exists() or relp is None:
-                return p
+            if not isinstance(p, str) or Path(p).exists() or not isinstance(relp, str):
+                return p if isinstance(p, str) else None
             moved = path.parent / relp
             return str(moved) if moved.exists() else p
 
-        try:
-            grid = data.get("grid", {})
-            if version < 2:
-                params = data.get("parameters", {})
-                search = params
-                method, method_parameters = DEFAULT_METHOD, {"authoring": {
-                    k: params[k] for k in ("beta", "stretch_weight") if k in params}}
-            else:
-                search = data.get("search", {})
-                method, method_parameters = str(data.get("method", DEFAULT_METHOD)), data.get("method_parameters", {})
-            if not isinstance(method_parameters, dict):
-                raise ProjectError(f"{path}: field 'method_parameters' must be an object")
-            for name, values in method_parameters.items():
-                make_method(name, values)  # a MethodError names the method and the parameter
-            method_class(method)
-            plan = data.get("plan")
-            if isinstance(plan, dict):
-                Plan.from_json(plan, "field 'plan'")
-            elif plan is not None and not (isinstance(plan, list) and all(isinstance(i, str) for i in plan)):
-                raise ProjectError(f"{path}: field 'plan' must be a plan object, a list of segment ids, or null")
-            return cls(song_path=locate("song"), library_path=locate("library"),
-                       beats_per_bar=int(grid.get("beats_per_bar", 4)), first_downbeat=grid.get("first_downbeat"),
-                       tempo_factor=float(grid.get("tempo_factor", 1.0)), bpm=grid.get("bpm"),
-                       pins={int(k): str(v) for k, v in data.get("pins", {}).items()},
-                       likes={int(k): list(v) for k, v in data.get("likes", {}).items()},
-                       feedback={int(k): dict(v) for k, v in data.get("feedback", {}).items()},
-                       rho=float(search.get("rho", DEFAULT_RHO)), count=int(search.get("count", DEFAULT_COUNT)),
-                       method=method, method_parameters={k: dict(v) for k, v in method_parameters.items()},
-                       tags={str(k): str(v) for k, v in data.get("tags", {}).items()},
-                       saved_plan=plan, path=str(path))
-        except ChoreoError as exc:
-            raise ProjectError(f"{path}: {exc}") from None
-        except (TypeError, ValueError, AttributeError) as exc:
-            raise ProjectError(f"{path}: malformed project ({exc})") from None
+        project = cls(song_path=locate("song"), library_path=locate("library"), path=str(path))
+        for name, read in _FIELD_READERS:
+            try:
+                read(project, data, version)
+            except (ChoreoError, TypeError, ValueError, AttributeError, KeyError) as exc:
+                _dropped(project, name, str(exc))
+        return project
 
     def missing_files(self) -> list[str]:
         """The song and library paths that do not exist (for a relink dialog)."""
         return [p for p in (self.song_path, self.library_path) if p is not None and not Path(p).exists()]
+
+
+# -- reading a project file field by field --------------------------------------------------------
+def _read_grid(project: Project, data: dict, version: int) -> None:
+    grid = data.get("grid", {})
+    if not isinstance(grid, dict):
+        raise FieldError("must be an object")
+    project.beats_per_bar = checks.integer(grid.get("beats_per_bar", 4), "beats_per_bar", *checks.BEATS_PER_BAR)
+    if grid.get("first_downbeat") is not None:
+        project.first_downbeat = checks.number(grid["first_downbeat"], "first_downbeat", 0.0)
+    project.tempo_factor = checks.number(grid.get("tempo_factor", 1.0), "tempo_factor", *checks.TEMPO_FACTOR)
+    if grid.get("bpm") is not None:
+        project.bpm = checks.number(grid["bpm"], "bpm", *checks.BPM)
+
+
+def _bar_map(value, field: str) -> dict:
+    if not isinstance(value, dict):
+        raise FieldError(f"field '{field}' must be an object of bar numbers")
+    out = {}
+    for k, v in value.items():
+        if not str(k).isdigit():
+            raise FieldError(f"field '{field}': '{k}' is not a bar number")
+        out[int(k)] = v
+    return out
+
+
+def _read_pins(project: Project, data: dict, version: int) -> None:
+    pins = _bar_map(data.get("pins", {}), "pins")
+    if not all(isinstance(v, str) for v in pins.values()):
+        raise FieldError("every pin must be a segment id")
+    project.pins = pins
+
+
+def _read_likes(project: Project, data: dict, version: int) -> None:
+    project.likes = {q: checks.string_list(v, f"likes.{q}") for q, v in _bar_map(data.get("likes", {}), "likes").items()}
+
+
+def _read_feedback(project: Project, data: dict, version: int) -> None:
+    out = {}
+    for q, state in _bar_map(data.get("feedback", {}), "feedback").items():
+        if not isinstance(state, dict):
+            raise FieldError(f"field 'feedback.{q}' must be an object")
+        out[q] = {"round": checks.integer(state.get("round", 0), f"feedback.{q}.round", 0),
+                  "shown": checks.string_list(state.get("shown", []), f"feedback.{q}.shown")}
+    project.feedback = out
+
+
+def _read_search(project: Project, data: dict, version: int) -> None:
+    search = data.get("parameters" if version < 2 else "search", {})
+    if not isinstance(search, dict):
+        raise FieldError("must be an object")
+    project.rho = checks.number(search.get("rho", DEFAULT_RHO), "rho", 0.0, 1.0)
+    project.count = checks.integer(search.get("count", DEFAULT_COUNT), "count", MIN_COUNT, MAX_COUNT)
+
+
+def _read_method(project: Project, data: dict, version: int) -> None:
+    if version >= 2:
+        name = data.get("method", DEFAULT_METHOD)
+        method_class(str(name))
+        project.method = str(name)
+
+
+def _read_method_parameters(project: Project, data: dict, version: int) -> None:
+    if version < 2:
+        params = data.get("parameters", {})
+        values = {"authoring": {k: params[k] for k in ("beta", "stretch_weight") if k in params}}
+    else:
+        values = data.get("method_parameters", {})
+    if not isinstance(values, dict):
+        raise FieldError("must be an object of methods")
+    kept = {}
+    for name, params in values.items():
+        if name not in METHODS or not isinstance(params, dict):
+            _dropped(project, f"method_parameters.{name}", "not a known method with an object of parameters")
+            continue
+        spec = {p.name: p for p in METHODS[name].PARAMETERS}
+        kept[name] = {}
+        for key, value in params.items():
+            try:
+                kept[name][key] = spec[key].check(value, name)
+            except KeyError:
+                _dropped(project, f"method_parameters.{name}.{key}", "the method has no such parameter")
+            except ChoreoError as exc:
+                _dropped(project, f"method_parameters.{name}.{key}", str(exc))
+    project.method_parameters = kept
+
+
+def _dropped(project: Project, field: str, why: str) -> None:
+    message = f"{project.path}: field '{field}' dropped: {why}"
+    project.load_warnings.append(message)
+    log.warning("%s", message)
+
+
+def _read_tags(project: Project, data: dict, version: int) -> None:
+    project.tags = checks.string_map(data.get("tags", {}), "tags")
+
+
+def _read_plan(project: Project, data: dict, version: int) -> None:
+    plan = data.get("plan")
+    if isinstance(plan, dict):
+        Plan.from_json(plan, "plan")
+    elif plan is not None and not (isinstance(plan, list) and all(isinstance(i, str) for i in plan)):
+        raise FieldError("must be a plan object, a list of segment ids, or null")
+    project.saved_plan = plan
+
+
+_FIELD_READERS = [("grid", _read_grid), ("pins", _read_pins), ("likes", _read_likes), ("feedback", _read_feedback),
+                  ("search", _read_search), ("method", _read_method),
+                  ("method_parameters", _read_method_parameters), ("tags", _read_tags), ("plan", _read_plan)]
 
 
 # -- undoable commands ----------------------------------------------------------------------------
@@ -399,8 +498,12 @@ def set_tags(project: Project, tags: dict[str, str]) -> SetField:
     return SetField({"tags": dict(tags)}, "parameters", "Filter dances by tag" if tags else "Clear the tag filter")
 
 
+UNDO_LIMIT = 500
+
+
 class History:
-    """A linear undo/redo stack of commands (the GUI mirrors it in a QUndoStack)."""
+    """A linear undo/redo stack of commands (the GUI mirrors it in a QUndoStack); it keeps the
+    last ``UNDO_LIMIT`` steps, so a long session stays bounded."""
 
     def __init__(self, project: Project) -> None:
         self.project = project
@@ -410,6 +513,7 @@ class History:
     def push(self, command) -> None:
         command.do(self.project)
         self.done.append(command)
+        del self.done[:-UNDO_LIMIT]
         self.undone.clear()
 
     def undo(self) -> bool:

@@ -17,7 +17,7 @@ from core.motion.bvh import write_bvh
 from core.motion.skeleton import Motion, Skeleton
 from scipy.spatial.transform import Rotation
 
-DEMO_VERSION = "demo-1"
+DEMO_VERSION = "demo-2"
 SR = 22050
 FPS = 30.0
 BEATS_PER_BAR = 4
@@ -218,7 +218,7 @@ def demo_library_folder() -> Path:
         name = f"demo_{d:02d}_{bpm}bpm"
         write_bvh(folder / f"{name}.bvh", _dance_motion(bpm, moves, energy))
         sf.write(str(folder / f"{name}.wav"), synth_music(bpm, energy, seed=d), SR)
-        (folder / f"{name}.json").write_text(json.dumps({"beats_per_bar": 4, "bpm": bpm, "tags": {"demo": True}}))
+        (folder / f"{name}.json").write_text(json.dumps({"beats_per_bar": 4, "bpm": bpm, "tags": {"demo": "yes"}}))
     done.write_text(DEMO_VERSION)
     return folder
 

@@ -64,7 +64,7 @@ def test_generate_with_another_method_keeps_the_pin(method, demo_song_path, demo
     seg = info["segments"][30]["id"]
     out, plan = tmp_path / "dance.bvh", tmp_path / "plan.json"
     choreo("generate", demo_song_path, "--library", demo_lib_file, "--out", out, "--pin", f"5={seg}",
-           "--plan-json", plan, "--method", method, "--param", "seed=2", "--tag", "demo=True")
+           "--plan-json", plan, "--method", method, "--param", "seed=2", "--tag", "demo=yes")
     data = json.loads(plan.read_text())
     assert data["method"] == method and data["parameters"]["seed"] == 2
     pinned = [p for p in data["placements"] if p["pinned"]]

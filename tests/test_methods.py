@@ -159,12 +159,13 @@ def test_a_version_1_project_loads_its_parameters_and_plan_of_ids(project, demo_
     assert old.to_json()["version"] == 2 and old.to_json()["plan"]["placements"][3]["segment"] == ids[3]
 
 
-def test_a_project_with_a_broken_plan_names_the_placement_and_field(project, tmp_path):
-    from core.project import ProjectError
+def test_a_project_with_a_broken_plan_loads_without_it_naming_the_placement_and_field(project, tmp_path):
     p = project("random")
     p.generate()
     data = p.to_json()
     data["plan"]["placements"][5]["source_end"] = "soon"
     (tmp_path / "bad.choreo").write_text(json.dumps(data))
-    with pytest.raises(ProjectError, match=r"bad.choreo: field 'plan': placement 5: field 'source_end'"):
-        Project.load(tmp_path / "bad.choreo")
+    loaded = Project.load(tmp_path / "bad.choreo")
+    assert loaded.saved_plan is None and loaded.method == "random"
+    assert loaded.load_warnings == [f"{tmp_path / 'bad.choreo'}: field 'plan' dropped: plan: placement 5: "
+                                    "field 'source_end' must be a finite number, not 'soon'"]

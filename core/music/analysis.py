@@ -1,6 +1,7 @@
 """Song analysis: beats, bar grid, per-bar climax and RMS, cached by file content."""
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,8 +15,12 @@ from .climax import bar_means, climax_curve, roughness
 from .grid import BarGrid, make_grid, nearest_beat, strongest_phase
 
 HOP = 512
-ANALYSIS_VERSION = b"song-analysis-3"
+ANALYSIS_VERSION = b"song-analysis-4"
 SILENCE_RMS = 1e-4
+# below this, the onset envelope hardly repeats at the beat period: the grid is a guess
+# (white noise scores about 0.05, a click track 0.7, the demo and style songs about 0.9)
+MIN_BEAT_PERIODICITY = 0.15
+log = logging.getLogger("choreo")
 
 
 @dataclass(frozen=True)
@@ -23,7 +28,8 @@ class SongFeatures:
     """What the grid and bar features are built from; independent of the meter.
 
     frame_times [F] s, rms [F], climax [F] (A'_s), beats [N] s, beat_accent [N]
-    (rise of low-frequency energy, < 200 Hz, within two frames of each beat), duration s.
+    (rise of low-frequency energy, < 200 Hz, within two frames of each beat), duration s,
+    beat_periodicity: the onset envelope's normalised autocorrelation at the beat period.
     """
 
     frame_times: np.ndarray
@@ -32,6 +38,7 @@ class SongFeatures:
     beats: np.ndarray
     beat_accent: np.ndarray
     duration: float
+    beat_periodicity: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -61,7 +68,7 @@ def song_features(y: np.ndarray, sr: int, bpm_hint: float | None = None) -> Song
     frame_times = librosa.frames_to_time(np.arange(len(rms)), sr=sr, hop_length=HOP)
     duration = len(y) / sr
     if rms.max() < SILENCE_RMS:
-        return SongFeatures(frame_times, rms, np.zeros_like(rms), np.array([]), np.array([]), duration)
+        return SongFeatures(frame_times, rms, np.zeros_like(rms), np.array([]), np.array([]), duration, 0.0)
     mel = librosa.feature.melspectrogram(S=S ** 2, sr=sr, n_mels=64)
     log_mel = librosa.power_to_db(mel)
     flux = librosa.onset.onset_strength(S=log_mel, sr=sr)
@@ -81,7 +88,22 @@ def song_features(y: np.ndarray, sr: int, bpm_hint: float | None = None) -> Song
     window = np.clip(librosa.time_to_frames(beats, sr=sr, hop_length=HOP)[:, None] + np.arange(-2, 3),
                      0, len(low_onset) - 1)
     accent = low_onset[window].max(axis=1)
-    return SongFeatures(frame_times[:n], rms[:n], climax, beats, accent, duration)
+    return SongFeatures(frame_times[:n], rms[:n], climax, beats, accent, duration,
+                        beat_periodicity(flux, beat_frames))
+
+
+def beat_periodicity(envelope: np.ndarray, beat_frames: np.ndarray) -> float:
+    """Autocorrelation of the mean-free onset ``envelope`` [F] at the median beat period
+    (best within two frames), divided by its value at lag 0: near 1 for a steady beat, near 0 for noise."""
+    if len(beat_frames) < 3:
+        return 0.0
+    lag = int(round(np.median(np.diff(beat_frames))))
+    x = envelope - envelope.mean()
+    energy = float(x @ x)
+    if energy <= 0 or lag >= len(x):
+        return 0.0
+    lags = range(max(1, lag - 2), min(len(x) - 1, lag + 2) + 1)
+    return float(max(x[:-k] @ x[k:] for k in lags) / energy)
 
 
 def extend_beats(beats: np.ndarray, frame_times: np.ndarray, rms: np.ndarray) -> np.ndarray:
@@ -139,8 +161,8 @@ def analyze_song(path: str | os.PathLike, beats_per_bar: int = 4, first_downbeat
     key = cache.content_key(path, ANALYSIS_VERSION, repr(bpm).encode())
     stored = cache.load_arrays("songs", key) if use_cache else None
     if stored is not None:
-        duration = float(stored.pop("duration"))
-        features = SongFeatures(duration=duration, **stored)
+        scalars = {k: float(stored.pop(k)) for k in ("duration", "beat_periodicity")}
+        features = SongFeatures(**stored, **scalars)
     else:
         features = song_features(load_audio(path), SAMPLE_RATE, bpm)
         if use_cache:
@@ -149,6 +171,10 @@ def analyze_song(path: str | os.PathLike, beats_per_bar: int = 4, first_downbeat
         raise AudioError(f"{path}: the song is silent, there are no beats to dance to")
     if len(features.beats) < beats_per_bar + 1:
         raise AudioError(f"{path}: found {len(features.beats)} beats, not enough for one bar of {beats_per_bar}")
+    if features.beat_periodicity < MIN_BEAT_PERIODICITY:
+        log.warning("%s: the beat grid is uncertain: the music hardly repeats at the beat period "
+                    "(periodicity %.2f, below %.2f); check the tempo and the bars", path,
+                    features.beat_periodicity, MIN_BEAT_PERIODICITY)
     if first_downbeat is None:
         phase = strongest_phase(features.beat_accent, beats_per_bar)
     else:

@@ -1,6 +1,7 @@
 """Decoding audio files to mono float arrays."""
 from __future__ import annotations
 
+import logging
 import os
 import subprocess
 from pathlib import Path
@@ -10,6 +11,7 @@ import numpy as np
 from ..errors import AudioError
 
 SAMPLE_RATE = 22050
+log = logging.getLogger("choreo")
 
 
 def load_audio(path: str | os.PathLike, sr: int = SAMPLE_RATE) -> np.ndarray:
@@ -24,15 +26,58 @@ def load_audio(path: str | os.PathLike, sr: int = SAMPLE_RATE) -> np.ndarray:
     import soundfile as sf
     try:
         data, native_sr = sf.read(str(path), dtype="float32", always_2d=True)
-        y = data.mean(axis=1)
+        y = mono(data, path)
     except (sf.LibsndfileError, RuntimeError, TypeError):
         y, native_sr = _decode_with_ffmpeg(path, sr), sr
     if y.size == 0:
         raise AudioError(f"{path}: holds no audio samples")
+    bad = int(np.count_nonzero(~np.isfinite(y)))
+    if bad:
+        raise AudioError(f"{path}: {bad} samples are not numbers (NaN or infinity); the file is damaged")
+    declared = declared_seconds(path)
+    if declared is not None and len(y) / native_sr < declared - 0.1:
+        log.warning("%s: only %.1f s of the declared %.1f s could be decoded; the rest is ignored",
+                    path, len(y) / native_sr, declared)
     if native_sr != sr:
         import librosa
         y = librosa.resample(y, orig_sr=native_sr, target_sr=sr)
     return np.ascontiguousarray(y, dtype=np.float32)
+
+
+def mono(data: np.ndarray, path: Path) -> np.ndarray:
+    """Samples [n, channels] -> [n]: the mean, unless the channels cancel out in it (then the loudest)."""
+    y = data.mean(axis=1)
+    if data.shape[1] > 1:
+        level = np.sqrt((data.astype(np.float64) ** 2).mean(axis=0))
+        if level.max() > 0 and np.sqrt((y.astype(np.float64) ** 2).mean()) < 0.1 * level.max():
+            log.warning("%s: the channels cancel out when mixed to mono; using channel %d alone",
+                        path, int(np.argmax(level)) + 1)
+            return np.ascontiguousarray(data[:, int(np.argmax(level))])
+    return y
+
+
+def declared_seconds(path: Path) -> float | None:
+    """The length a file's header declares, where it says one: the data chunk of a WAV file,
+    the stream info of FLAC and others (libsndfile); None when unknown."""
+    import soundfile as sf
+    try:
+        info = sf.info(str(path))
+    except (sf.LibsndfileError, RuntimeError, TypeError):
+        return None
+    if info.format == "WAV":
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+        at = head.find(b"data", 12)
+        block = info.channels * max(1, _bytes_per_sample(info.subtype))
+        if at >= 0 and at + 8 <= len(head):
+            size = int.from_bytes(head[at + 4:at + 8], "little")
+            if 0 < size < 0xFFFFFFFF:
+                return size / block / info.samplerate
+    return info.frames / info.samplerate if info.frames > 0 else None
+
+
+def _bytes_per_sample(subtype: str) -> int:
+    return {"PCM_U8": 1, "PCM_S8": 1, "PCM_16": 2, "PCM_24": 3, "PCM_32": 4, "FLOAT": 4, "DOUBLE": 8}.get(subtype, 2)
 
 
 def _decode_with_ffmpeg(path: Path, sr: int) -> np.ndarray:

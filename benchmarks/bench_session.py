@@ -1,0 +1,49 @@
+"""A long editing session on the Project document: memory at the start and the end, printed as JSON.
+
+    python benchmarks/bench_session.py [--cycles N]
+
+Each cycle is what a user does to one bar: a feedback round, a like, Set (a pin),
+Generate. The undo history keeps its last 500 steps and the fill its last 64
+solved runs, so memory must level off instead of growing with the cycles.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from core.library import load_library  # noqa: E402
+from core.project import Project, set_pin, toggle_like  # noqa: E402
+
+
+def main() -> None:
+    cycles = int(sys.argv[sys.argv.index("--cycles") + 1]) if "--cycles" in sys.argv else 10_000
+    from resources.demo import demo_library_path, demo_song
+    p = Project(song_path=str(demo_song()))
+    p._library = load_library(demo_library_path())
+    p.generate()
+    tracemalloc.start()
+    marks = {}
+    t0 = time.perf_counter()
+    for i in range(cycles):
+        q = i % p.song.n_bars
+        shown = p.search(q).candidates
+        seg = p.library.segments[shown[0]].id
+        p.history.push(toggle_like(p, q, seg))
+        p.history.push(set_pin(p, q, seg))
+        p.generate()
+        if i in (99, cycles // 2, cycles - 1):
+            marks[i + 1] = round(tracemalloc.get_traced_memory()[0] / 2 ** 20, 2)
+    peak = tracemalloc.get_traced_memory()[1]
+    print(json.dumps({"cycles": cycles, "seconds": round(time.perf_counter() - t0, 1),
+                      "traced_mb_after_cycles": marks, "peak_traced_mb": round(peak / 2 ** 20, 2),
+                      "undo_steps_kept": len(p.history.done), "fill_runs_cached": len(p.method_object()._filler._runs)},
+                     indent=2))
+
+
+if __name__ == "__main__":
+    main()
