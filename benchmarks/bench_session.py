@@ -3,7 +3,8 @@
     python benchmarks/bench_session.py [--cycles N]
 
 Each cycle is what a user does to one bar: a feedback round, a like, Set (a pin),
-Generate. The undo history keeps its last 500 steps and the fill its last 64
+Generate (once every segment has been shown for a bar, its rounds come back empty and
+the like and pin go to the bar's current segment). The undo history keeps its last 500 steps and the fill its last 64
 solved runs, so memory must level off instead of growing with the cycles.
 """
 from __future__ import annotations
@@ -31,8 +32,8 @@ def main() -> None:
     t0 = time.perf_counter()
     for i in range(cycles):
         q = i % p.song.n_bars
-        shown = p.search(q).candidates
-        seg = p.library.segments[shown[0]].id
+        shown = p.search(q).candidates  # empty once every segment has been shown for the bar
+        seg = p.library.segments[shown[0]].id if shown else p.bar_placement(q).segment
         p.history.push(toggle_like(p, q, seg))
         p.history.push(set_pin(p, q, seg))
         p.generate()
