@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 
 from conftest import shared_files
-from core.errors import BVHError
 from core.motion.bvh import parse_bvh, read_bvh, write_bvh
 from core.motion.kinematics import drop_static_root, joint_positions
 

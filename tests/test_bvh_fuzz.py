@@ -1,5 +1,6 @@
 """Seeded mutations of real BVH files: the reader raises only its own error, and whatever it
 accepts agrees with the file's header."""
+import os
 import re
 
 import numpy as np
@@ -9,7 +10,7 @@ from conftest import shared_files
 from core.errors import ChoreoError
 from core.motion.bvh import parse_bvh, write_bvh
 
-CASES = 300
+CASES = int(os.environ.get("CHOREO_FUZZ_CASES", 300))  # a longer run: CHOREO_FUZZ_CASES=6000
 
 
 def mutate(text: str, rng: np.random.Generator) -> str:
