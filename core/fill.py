@@ -45,13 +45,17 @@ def _unit(a: np.ndarray) -> np.ndarray:
     return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-12)
 
 
-def connect_costs(f: SegmentFeatures, chunk: int = 2048) -> np.ndarray:
+def connect_costs(f: SegmentFeatures) -> np.ndarray:
     """C_connect [M, M] (float32) between every pair of library segments, row A (from), column B (to)."""
-    return connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate, chunk)
+    return connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)
+
+
+# |e - x|^2 below this is a link that does not move across the join: h(0) = 0
+STILL = 1e-12
 
 
 def connect_cost_matrix(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: np.ndarray,
-                        entry_rate: np.ndarray, chunk: int = 2048) -> np.ndarray:
+                        entry_rate: np.ndarray) -> np.ndarray:
     """C_connect [A, B] (float32) from poses A (their last frame) to poses B (their first frame).
 
     exit_dir, exit_rate : [A, L, 3] link directions v_l(i^A) and rates v_l'(i^A)
@@ -59,25 +63,27 @@ def connect_cost_matrix(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: 
 
     Per link, every dot product with h(v(j^B) - v(i^A)) expands into matrix
     products (e.g. (e_B - x_A) . r_A = e_B . r_A - x_A . r_A), so no [A, B, L, 3]
-    array is ever formed.
+    array is ever formed. The expansions cancel where e_B is close to x_A (a
+    source continuing into its next bar), so they run in float64, in row chunks
+    that keep each temporary array near 64 MB.
     """
     NA, NB = len(exit_dir), len(entry_dir)
-    X, E = _unit(exit_dir).astype(np.float32), _unit(entry_dir).astype(np.float32)
-    RA, RB = _unit(exit_rate).astype(np.float32), _unit(entry_rate).astype(np.float32)
-    g = LINK_WEIGHTS.astype(np.float32)
+    X, E = _unit(exit_dir), _unit(entry_dir)
+    RA, RB = _unit(exit_rate), _unit(entry_rate)
+    chunk = max(16, (1 << 23) // max(NB, 1))
     out = np.empty((NA, NB), dtype=np.float32)
     for a0 in range(0, NA, chunk):
         a = slice(a0, min(a0 + chunk, NA))
-        s = np.zeros((a.stop - a.start, NB), dtype=np.float32)
+        s = np.zeros((a.stop - a.start, NB))
         for l in range(X.shape[1]):
             x, e, ra, rb = X[a, l], E[:, l], RA[a, l], RB[:, l]
             xe = x @ e.T
-            s += g[l] * xe  # S_pose
+            s += LINK_WEIGHTS[l] * xe  # S_pose
             n2 = (x * x).sum(1)[:, None] + (e * e).sum(1)[None, :] - 2 * xe
-            inv = np.where(n2 > 1e-6, 1.0 / np.sqrt(np.maximum(n2, 1e-12)), 0.0).astype(np.float32)
+            inv = np.where(n2 > STILL, 1.0 / np.sqrt(np.maximum(n2, STILL)), 0.0)
             out_going = (ra @ e.T - (x * ra).sum(1)[:, None]) * inv
             in_coming = ((e * rb).sum(1)[None, :] - x @ rb.T) * inv
-            s += g[l] * np.maximum(out_going, 0) * np.maximum(in_coming, 0)  # S_move
+            s += LINK_WEIGHTS[l] * np.maximum(out_going, 0) * np.maximum(in_coming, 0)  # S_move
         out[a] = 1.0 / np.maximum(s, EPS) ** 2
     return out
 
@@ -89,8 +95,7 @@ def connect_cost_pairs(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: n
     x, e = _unit(exit_dir), _unit(entry_dir)
     gap = e - x
     n2 = (gap * gap).sum(-1, keepdims=True)
-    # the matrix form's convention: links that barely move (|e - x| <= 1e-3) have no direction
-    d = np.where(n2 > 1e-6, gap / np.sqrt(np.maximum(n2, 1e-12)), 0.0)
+    d = np.where(n2 > STILL, gap / np.sqrt(np.maximum(n2, STILL)), 0.0)
     s_pose = (x * e).sum(-1)
     s_move = np.maximum((d * _unit(exit_rate)).sum(-1), 0) * np.maximum((d * _unit(entry_rate)).sum(-1), 0)
     return 1.0 / np.maximum((s_pose + s_move) @ LINK_WEIGHTS, EPS) ** 2

@@ -37,7 +37,8 @@ from .plan import Placement
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 # library-2: each dance keeps the 30-D frame features of its own music (music similarity)
-LIBRARY_VERSION = b"library-2"
+# library-3: link rates at a segment's ends by one-sided differences inside it; peak-based roughness
+LIBRARY_VERSION = b"library-3"
 Progress = Callable[[float, str], None]
 log = logging.getLogger("choreo")
 
@@ -141,9 +142,12 @@ class Library:
         return Placement(float(start), float(end), d.name, d.mirrored, a, b, segment=s.id, pinned=pinned,
                          cost=dict(cost or {}))
 
-    def pose_features(self, dances: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def pose_features(self, dances: np.ndarray, times: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
         """Link directions and rates [n, L, 3] of dance ``dances[i]`` at source seconds ``times[i]``
-        (what the connect cost compares at a join); one forward-kinematics pass for all."""
+        (what the connect cost compares at a join); one forward-kinematics pass for all.
+
+        ``side`` "entry" takes the rate from the frame after (a placement starting
+        there), "exit" from the frame before (one ending there), as the library's features do."""
         dances = np.broadcast_to(np.asarray(dances, int), np.shape(times))
         t = np.asarray(times, float)
         dt = 1.0 / self.fps
@@ -157,7 +161,8 @@ class Library:
         frames = Motion(self.skeleton, self.fps, rotations.reshape(-1, J, 4), translations.reshape(-1, J, 3))
         v, _ = link_directions(joint_positions(frames), self.roles, self.fps)
         v = v.reshape(len(t), 3, *v.shape[1:])
-        return v[:, 1], (v[:, 2] - v[:, 0]) / (2 * dt)
+        rate = v[:, 2] - v[:, 1] if side == "entry" else v[:, 1] - v[:, 0]
+        return v[:, 1], rate / dt
 
 
     def similarity(self, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
@@ -235,8 +240,25 @@ def _on_reference(motion: Motion, ref: Skeleton, fps: float) -> Motion:
     return moved
 
 
+MIRROR_TOLERANCE = 0.10  # relative difference of a left bone and its mirrored right partner
+
+
+def skeleton_asymmetry(sk: Skeleton, partner: np.ndarray, flip: np.ndarray) -> tuple[float, str]:
+    """The largest relative difference between a bone and its mirrored partner, and that bone's name."""
+    mirrored = sk.offsets[partner] * flip
+    size = np.maximum(np.linalg.norm(sk.offsets, axis=1), np.linalg.norm(mirrored, axis=1))
+    rel = np.linalg.norm(sk.offsets - mirrored, axis=1) / np.maximum(size, 1e-3 * sk.scale())
+    j = int(np.argmax(rel))
+    return float(rel[j]), sk.names[j]
+
+
 def mirror_motion(motion: Motion) -> Motion:
-    """The left-right mirror image of a motion (needs a mirror-symmetric rest skeleton)."""
+    """The left-right mirror image of a motion.
+
+    The rest skeleton must be mirror-symmetric within MIRROR_TOLERANCE per bone
+    (real captures are a little lopsided); the mirror image plays on the same
+    skeleton, and a skeleton that is not exactly symmetric is reported in the log.
+    """
     sk = motion.skeleton
     roles = find_roles(sk)
     partner = mirror_pairs(sk)
@@ -246,8 +268,12 @@ def mirror_motion(motion: Motion) -> Motion:
     axis = int(np.argmax(np.abs(rest[roles["left_hip"]] - rest[roles["right_hip"]])))
     flip = np.ones(3)
     flip[axis] = -1
-    if not np.allclose(sk.offsets[partner] * flip, sk.offsets, atol=1e-3 * sk.scale()):
-        raise LibraryError("mirroring needs a left-right symmetric rest skeleton; this one is not")
+    asymmetry, bone = skeleton_asymmetry(sk, partner, flip)
+    if asymmetry > MIRROR_TOLERANCE:
+        raise LibraryError(f"mirroring needs a left-right symmetric rest skeleton: bone '{bone}' differs from its "
+                           f"mirrored partner by {asymmetry:.0%} (at most {MIRROR_TOLERANCE:.0%})")
+    if asymmetry > 1e-3:
+        log.warning("mirroring a skeleton whose sides differ by up to %.1f %% (bone '%s')", 100 * asymmetry, bone)
     qflip = np.append(-flip, 1.0)  # reflection M R M keeps the vector part's component along the axis
     rotations = motion.rotations[:, partner] * qflip
     translations = motion.translations[:, partner] * flip
@@ -309,14 +335,17 @@ def _dance_features(dance: Dance, segs: list[Segment], roles: dict[str, int],
     scale = motion.skeleton.scale()
     pos = joint_positions(motion)
     w = intensity(pos, roles, motion.fps, scale)
-    v, dv = link_directions(pos, roles, motion.fps)
+    v, _ = link_directions(pos, roles, motion.fps)
     start = np.array([s.start for s in segs])
     stop = np.array([s.stop for s in segs])
     bars = np.array([s.bar for s in segs])
     csum = np.concatenate([[0.0], np.cumsum(w)])
     mean_w = (csum[stop] - csum[start]) / (stop - start)
+    # rates at the ends from frames inside the segment: the frame after it is not what follows it in a dance
+    entry_rate = (v[start + 1] - v[start]) * motion.fps
+    exit_rate = (v[stop - 1] - v[stop - 2]) * motion.fps
     out = {"intensity": mean_w, "duration": np.array([s.duration for s in segs]),
-           "entry_dir": v[start], "entry_rate": dv[start], "exit_dir": v[stop - 1], "exit_rate": dv[stop - 1],
+           "entry_dir": v[start], "entry_rate": entry_rate, "exit_dir": v[stop - 1], "exit_rate": exit_rate,
            "shape": np.stack([shape_descriptor(pos[a:b], roles, scale) for a, b in zip(start, stop)])}
     if bar_climax is not None:
         out["climax"], out["rms"] = bar_climax[bars], bar_rms[bars]

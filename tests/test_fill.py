@@ -105,16 +105,27 @@ def test_bars_outside_the_stretch_range_take_no_free_segment(demo_library):
     assert all(0.5 <= p.stretch_factor <= 2.0 for p in plan.choices)
 
 
-def test_connect_costs_by_matrix_products_equal_the_definition_pair_by_pair(demo_library):
+@pytest.mark.parametrize("which", ["demo", "shared"])
+def test_connect_costs_by_matrix_products_equal_the_definition_for_every_pair(demo_library, which, tmp_path):
+    from conftest import shared_files
     from core.fill import connect_cost_pairs
-    f = demo_library.features
+    from core.library import build_library
+    if which == "shared":
+        files = shared_files()
+        if not files:
+            pytest.skip("../shared/data/bvh is not present")
+        for f in files:
+            if "perfume" in str(f):
+                (tmp_path / f.name).write_bytes(f.read_bytes())
+        lib = build_library(tmp_path, bpm=120)
+    else:
+        lib = demo_library
+    f = lib.features
     C = connect_costs(f)
-    rng = np.random.default_rng(1)
-    a, b = rng.integers(0, len(C), 300), rng.integers(0, len(C), 300)
+    a, b = (g.ravel() for g in np.meshgrid(np.arange(len(C)), np.arange(len(C)), indexing="ij"))
     direct = connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b])
-    # where a link barely moves across the join (a source continuing into its next bar), the
-    # float32 expansion |e|^2 + |x|^2 - 2 e.x cannot resolve the direction of e - x: left out
-    gap = np.linalg.norm(f.entry_dir[b] - f.exit_dir[a], axis=-1)
-    resolved = ((gap < 1e-9) | (gap >= 0.01)).all(axis=1)
-    assert resolved.sum() > 150
-    assert np.allclose(C[a, b][resolved], direct[resolved], rtol=1e-3)
+    assert np.allclose(C[a, b], direct, rtol=1e-5)
+    # natural continuations (a bar into the next bar of its dance) are among the cheapest joins
+    nxt = [(m, m + 1) for m in range(len(lib) - 1) if lib.segments[m].dance == lib.segments[m + 1].dance]
+    cont = np.array([C[m, k] for m, k in nxt])
+    assert np.median(cont) < np.percentile(C, 10)

@@ -107,3 +107,22 @@ def test_rebuilding_an_unchanged_folder_comes_from_the_cache(tmp_path, demo_libr
     second = build_library(tmp_path, bpm=100, progress=lambda f, m: messages.append(m))
     assert messages == ["loaded from cache"]
     assert [s.id for s in second.segments] == [s.id for s in first.segments]
+
+
+@pytest.mark.parametrize("stretch, mirrors", [(1.04, True), (1.3, False)])
+def test_a_slightly_lopsided_skeleton_mirrors_and_a_very_lopsided_one_does_not(demo_library, stretch, mirrors, caplog):
+    from dataclasses import replace
+
+    from core.errors import LibraryError
+    m = demo_library.dances[0].motion.frames(0, 30)
+    sk = m.skeleton
+    offsets = sk.offsets.copy()
+    offsets[sk.index("LeftForeArm")] *= stretch  # the left upper arm a little longer than the right
+    lopsided = replace(m, skeleton=replace(sk, offsets=offsets))
+    if mirrors:
+        with caplog.at_level("WARNING", logger="choreo"):
+            mirror_motion(lopsided)
+        assert "differ by up to 3.8 %" in caplog.text  # 0.04 of the longer bone, 1.04
+    else:
+        with pytest.raises(LibraryError, match="'LeftForeArm' differs from its mirrored partner by 23%"):
+            mirror_motion(lopsided)

@@ -111,17 +111,26 @@ def test_every_method_steps_to_a_placement_on_the_asked_span(project, demo_libra
 
 
 def test_random_walk_follows_graph_edges_and_its_seed(project, demo_library):
+    from core.fill import fits_stretch, stretch_factors
     lib = demo_library
-    a = project("random", seed=3).generate()
+    p = project("random", seed=3)
+    a = p.generate()
     b = project("random", seed=3).generate()
     c = project("random", seed=4).generate()
     assert a.segment_ids == b.segment_ids and a.segment_ids != c.segment_ids
     threshold = connect_threshold(lib, 0.2)
     C = library_connect(lib)
+    bars = p.song.grid.bars
+    fits = fits_stretch(stretch_factors(bars[:, 1] - bars[:, 0], lib.features.duration))
     idx = [lib.index(i) for i in a.segment_ids]
-    steps = C[idx[:-1], idx[1:]]
-    assert (steps < threshold).mean() > 0.9
-    assert np.all(np.array(idx[1:]) != np.array(idx[:-1]))
+    for q in range(1, len(idx)):
+        admissible = fits[q].copy()
+        admissible[idx[q - 1]] = False
+        edges = admissible & (C[idx[q - 1]] < threshold)
+        if edges.any():
+            assert edges[idx[q]]  # a successor along an edge of the motion graph
+        else:
+            assert C[idx[q - 1], idx[q]] == C[idx[q - 1]][admissible].min()  # a dead end: the best jump
 
 
 def test_the_random_threshold_is_the_quantile_of_all_pairs(demo_library):

@@ -118,3 +118,19 @@ def test_reopening_a_song_reads_the_cached_analysis(write_click, monkeypatch):
     again = analyze_song(path)
     assert np.array_equal(again.grid.beats, first.grid.beats)
     assert np.allclose(again.bar_climax, first.bar_climax)
+
+
+def test_roughness_counts_spectral_peaks_not_bins():
+    import librosa
+    from core.music.climax import roughness
+    t = np.arange(SR) / SR
+    freqs = librosa.fft_frequencies(sr=SR, n_fft=2048)
+
+    def rough(*tones):
+        y = sum(np.sin(2 * np.pi * f * t) for f in tones).astype(np.float32)
+        S = np.abs(librosa.stft(y, n_fft=2048, hop_length=512))
+        return float(np.median(roughness(S[1:], freqs[1:])))
+
+    pure, beating, fifth = rough(440.0), rough(440.0, 470.0), rough(440.0, 660.0)
+    assert pure < 1e-6 * beating  # one tone: no pair at all
+    assert fifth < 0.05 * beating  # a consonant interval is far smoother than a 30 Hz beating pair

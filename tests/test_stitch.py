@@ -1,6 +1,7 @@
 """Stitching a plan into one dance: timing, seams, ground contact."""
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from core.fill import Filler
 from core.motion.kinematics import joint_positions
@@ -67,3 +68,31 @@ def test_root_heading_continues_across_seams(dance, demo_library):
     yaw = np.unwrap(headings(joint_positions(motion), demo_library.roles))
     turn = np.abs(np.diff(yaw))
     assert turn[seams - 1].max() < np.radians(10)
+
+
+def test_a_constant_velocity_motion_stays_constant_across_bars_seams_and_the_dance_end(tmp_path):
+    """A dancer gliding at constant speed with one arm turning at a constant rate, cut into bars
+    and played slower (bars of 2.2 s from 2 s segments): every frame step is the same, so nothing
+    holds at the end of a bar and no seam needs a correction."""
+    from core.library import build_library
+    from core.motion.bvh import write_bvh
+    from core.motion.skeleton import Motion
+    from resources.demo import demo_skeleton
+    sk = demo_skeleton()
+    n, fps = 240, 30.0
+    translations = np.broadcast_to(sk.offsets, (n, sk.n_joints, 3)).copy()
+    translations[:, 0] = np.array([0.0, 95.0, 0.0]) + np.outer(np.arange(n), [0.0, 0.0, 1.5])
+    rotvec = np.zeros((n, sk.n_joints, 3))
+    rotvec[:, sk.index("LeftArm"), 0] = np.radians(0.8) * np.arange(n)
+    rotations = Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_quat().reshape(n, -1, 4)
+    write_bvh(tmp_path / "glide.bvh", Motion(sk, fps, rotations, translations))
+    lib = build_library(tmp_path, bpm=120, use_cache=False)
+    assert [s.stop for s in lib.segments] == [60, 120, 180, 240]  # the last bar ends the dance
+    bars = np.stack([np.arange(4) * 2.2, np.arange(1, 5) * 2.2], axis=1)
+    motion, seams = assemble(lib, bar_placements(lib, [0, 1, 2, 3], bars), duration=bars[-1, 1])
+    frames = slice(0, int(np.ceil(bars[-1, 1] * fps)) - 1)
+    root_step = np.diff(motion.translations[frames, 0], axis=0)
+    assert np.allclose(root_step, [0.0, 0.0, 1.5 / 1.1], atol=1e-6)
+    arm = Rotation.from_quat(motion.rotations[frames, sk.index("LeftArm")])
+    turn = (arm[:-1].inv() * arm[1:]).magnitude()
+    assert np.allclose(turn, np.radians(0.8) / 1.1, atol=1e-6)

@@ -87,6 +87,6 @@ def previous_connect(request: Request, previous: Placement) -> np.ndarray:
     if previous.segment is not None:
         return library_connect(lib)[lib.index(previous.segment)].astype(float)
     d = lib.dance_index(previous.dance, previous.mirrored)
-    exit_dir, exit_rate = lib.pose_features([d], [previous.source_end - 1.0 / lib.fps])
+    exit_dir, exit_rate = lib.pose_features([d], [previous.source_end - 1.0 / lib.fps], "exit")
     f = lib.features
     return connect_cost_matrix(exit_dir, exit_rate, f.entry_dir, f.entry_rate)[0].astype(float)

@@ -264,8 +264,8 @@ class Similarity(Method):
             exit_t = np.array([al[-1][3] - 1.0 / lib.fps for al in aligned])
             layers.append((cands, aligned, dist))
             nodes.append(self.params["music_weight"] * dist)
-            entries.append(lib.pose_features(units.dance[cands], entry_t))
-            exits.append(lib.pose_features(units.dance[cands], exit_t))
+            entries.append(lib.pose_features(units.dance[cands], entry_t, "entry"))
+            exits.append(lib.pose_features(units.dance[cands], exit_t, "exit"))
         edges = [connect_cost_matrix(*exits[k], *entries[k + 1]).astype(float) for k in range(len(layers) - 1)]
         f = lib.features
         if before is not None:
@@ -299,8 +299,8 @@ class Similarity(Method):
         cost = self.params["music_weight"] * dist
         if previous is not None:
             d = lib.dance_index(previous.dance, previous.mirrored)
-            exit_pose = lib.pose_features([d], [previous.source_end - 1.0 / lib.fps])
-            entry = lib.pose_features(units.dance[cands], np.array([al[2] for al in aligned]))
+            exit_pose = lib.pose_features([d], [previous.source_end - 1.0 / lib.fps], "exit")
+            entry = lib.pose_features(units.dance[cands], np.array([al[2] for al in aligned]), "entry")
             cost = cost + connect_cost_matrix(*exit_pose, *entry)[0]
         j = int(np.argmin(cost))
         d = lib.dances[int(units.dance[cands[j]])]

@@ -86,18 +86,30 @@ def resample(motion: Motion, times: np.ndarray) -> Motion:
 
     Rotations are interpolated by normalised linear quaternion blending between the
     two neighbouring frames (indistinguishable from slerp at mocap frame spacing),
-    translations linearly; times outside the motion hold the end frames.
+    translations linearly. Up to one frame past the last, the motion continues at
+    its last frame's velocity (a segment that ends a dance maps onto its whole
+    span, like the others); times before 0 hold the first frame, times later than
+    that one extra frame hold it.
     """
-    f = np.clip(np.asarray(times, float) * motion.fps, 0, motion.n_frames - 1)
-    i0 = np.floor(f).astype(int)
-    i1 = np.minimum(i0 + 1, motion.n_frames - 1)
+    n = motion.n_frames
+    rotations, translations = motion.rotations, motion.translations
+    if n >= 2:
+        q1, q2 = rotations[-2], rotations[-1]
+        step = Rotation.from_quat(q1.reshape(-1, 4)).inv() * Rotation.from_quat(q2.reshape(-1, 4))
+        beyond = (Rotation.from_quat(q2.reshape(-1, 4)) * step).as_quat().reshape(q2.shape)
+        rotations = np.concatenate([rotations, beyond[None]])
+        translations = np.concatenate([translations, (2 * translations[-1] - translations[-2])[None]])
+    last = len(rotations) - 1
+    f = np.clip(np.asarray(times, float) * motion.fps, 0, last)
+    i0 = np.minimum(np.floor(f).astype(int), max(last - 1, 0))
+    i1 = np.minimum(i0 + 1, last)
     a = (f - i0)[:, None, None]
-    q0, q1 = motion.rotations[i0], motion.rotations[i1]
+    q0, q1 = rotations[i0], rotations[i1]
     sign = np.sign(np.sum(q0 * q1, axis=-1, keepdims=True))
     sign[sign == 0] = 1
     q = (1 - a) * q0 + a * sign * q1
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    t = (1 - a) * motion.translations[i0] + a * motion.translations[i1]
+    t = (1 - a) * translations[i0] + a * translations[i1]
     return replace(motion, rotations=q, translations=t)
 
 

@@ -15,7 +15,7 @@ from .climax import bar_means, climax_curve, roughness
 from .grid import BarGrid, make_grid, nearest_beat, strongest_phase
 
 HOP = 512
-ANALYSIS_VERSION = b"song-analysis-4"
+ANALYSIS_VERSION = b"song-analysis-5"
 SILENCE_RMS = 1e-4
 # below this, the onset envelope hardly repeats at the beat period: the grid is a guess
 # (white noise scores about 0.05, a click track 0.7, the demo and style songs about 0.9)

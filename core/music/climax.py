@@ -18,16 +18,38 @@ CLIMAX_WEIGHTS = {"rms": 0.4, "delta_rms": 0.2, "roughness": 0.2, "flux": 0.2}
 N_PEAKS = 12
 
 
+def spectral_peaks(S: np.ndarray, freqs: np.ndarray, n_peaks: int = N_PEAKS) -> tuple[np.ndarray, np.ndarray]:
+    """The ``n_peaks`` strongest spectral peaks of each frame: amplitudes and frequencies [F, n_peaks].
+
+    A peak is a local maximum over frequency, refined by a parabola through the
+    log magnitudes of its bin and its two neighbours; frames with fewer peaks
+    are padded with amplitude 0.
+    """
+    log_s = np.log(np.maximum(S, 1e-12))
+    peak = np.zeros_like(S, dtype=bool)
+    peak[1:-1] = (S[1:-1] > S[:-2]) & (S[1:-1] >= S[2:]) & (S[1:-1] > 0)
+    k = min(n_peaks, S.shape[0])
+    top = np.argpartition(np.where(peak, S, -1.0), -k, axis=0)[-k:]  # [k, F]
+    is_peak = np.take_along_axis(peak, top, axis=0)
+    i = np.clip(top, 1, S.shape[0] - 2)
+    a, b, c = (np.take_along_axis(log_s, i + d, axis=0) for d in (-1, 0, 1))
+    den = a - 2 * b + c
+    # a true peak's vertex lies within half a bin of it
+    p = np.clip(np.where(np.abs(den) > 1e-12, 0.5 * (a - c) / np.where(den == 0, 1, den), 0.0), -0.5, 0.5)
+    bin_hz = freqs[1] - freqs[0]
+    f = np.interp(i, np.arange(len(freqs)), freqs) + p * bin_hz
+    amp = np.where(is_peak, np.exp(b - 0.25 * (a - c) * p), 0.0)
+    return amp.T, f.T
+
+
 def roughness(S: np.ndarray, freqs: np.ndarray, n_peaks: int = N_PEAKS) -> np.ndarray:
-    """Sensory roughness per frame [F] from a magnitude spectrogram S [bins, F].
+    """Sensory roughness per frame [F] from a magnitude spectrogram S [bins, F] (linear bins ``freqs``).
 
     Sethares' parametrisation of the Plomp-Levelt dissonance curve, summed over
-    all pairs of the ``n_peaks`` strongest bins of each frame.
+    all pairs of the ``n_peaks`` strongest spectral peaks of each frame (peaks,
+    not bins: the neighbouring bins of one pure tone are no rough pair).
     """
-    k = min(n_peaks, S.shape[0])
-    top = np.argpartition(S, -k, axis=0)[-k:]  # [k, F]
-    a = np.take_along_axis(S, top, axis=0).T  # [F, k]
-    f = freqs[top].T
+    a, f = spectral_peaks(S, freqs, n_peaks)
     f1, f2 = f[:, :, None], f[:, None, :]
     s = 0.24 / (0.0207 * np.minimum(f1, f2) + 18.96)
     df = np.abs(f2 - f1)

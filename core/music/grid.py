@@ -84,7 +84,8 @@ def grid_from_tempo(bpm: float, duration: float, beats_per_bar: int = 4, first_b
     """A steady grid at ``bpm`` from ``first_beat`` seconds up to ``duration``."""
     if not bpm > 0:
         raise AudioError(f"tempo {bpm} bpm is not positive")
-    beats = np.arange(first_beat, duration + 1e-9, 60.0 / bpm)
+    # a millisecond of slack: a BVH frame time of 0.0333333 s makes 240 frames 7.9999992 s, not 8
+    beats = np.arange(first_beat, duration + 1e-3, 60.0 / bpm)
     return make_grid(beats, beats_per_bar, 0)
 
 
