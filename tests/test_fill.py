@@ -97,12 +97,27 @@ def test_a_library_without_segments_near_the_tempo_is_too_small(demo_library):
         Filler(demo_library, np.zeros(4), too_long)
 
 
-def test_bars_outside_the_stretch_range_take_no_free_segment(demo_library):
+def test_segments_outside_the_stretch_range_fill_no_free_bar_but_may_be_pinned(demo_library):
     K = 6
     d = demo_library.features.duration
-    f = Filler(demo_library, np.zeros(K), np.full(K, float(np.median(d))))
+    bar = 2.0 * float(np.percentile(d, 30))  # segments shorter than half a bar cannot fill it
+    f = Filler(demo_library, np.zeros(K), np.full(K, bar))
+    short = np.flatnonzero(bar / d > 2.0)
+    assert len(short) > 10 and (~f.fits[0]).sum() == len(short)
+    plan = f.solve({2: int(short[0])})
+    assert all(0.5 <= c.stretch_factor <= 2.0 for q, c in enumerate(plan.choices) if q != 2)
+    assert plan.choices[2].segment == short[0] and plan.choices[2].stretch_factor > 2.0
+    assert np.isfinite(plan.total_cost)
+
+
+def test_music_cost_is_equation_7(demo_library):
+    climax = np.array([0.1, 0.9, 0.5])
+    f = Filler(demo_library, climax, np.full(3, float(np.median(demo_library.features.duration))))
     plan = f.solve({})
-    assert all(0.5 <= p.stretch_factor <= 2.0 for p in plan.choices)
+    for q, c in enumerate(plan.choices):
+        assert c.music == pytest.approx(abs(climax[q] - demo_library.features.climax[c.segment]))
+    m = 33
+    assert f.music[1, m] == pytest.approx(abs(0.9 - demo_library.features.climax[m]))
 
 
 @pytest.mark.parametrize("which", ["demo", "shared"])

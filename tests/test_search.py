@@ -6,23 +6,58 @@ from core.search import diversity, relevance, search_round, tau
 
 
 def test_tau_decays_by_19_20_per_round():
-    assert tau(0) == 1.0
-    assert tau(3) == pytest.approx((19 / 20) ** 3)
+    assert [tau(k) for k in range(25)] == pytest.approx([0.95 ** k for k in range(25)])
 
 
-def test_first_round_is_purely_relevance_and_diversity(demo_library):
-    rel = np.linspace(0, 1, len(demo_library))
-    r = search_round(demo_library, rel, [], [], 0, count=6, rho=1.0)
-    # with rho = 1 only relevance counts: the six most relevant segments
-    assert sorted(r.candidates) == list(range(len(demo_library) - 6, len(demo_library)))
+def direct_sim(lib, a, b):
+    """Sim(a, b) = exp(-|s_a - s_b|^2 / sim_scale), one pair at a time."""
+    d = lib.features.shape[a] - lib.features.shape[b]
+    return float(np.exp(-(d @ d) / lib.features.sim_scale))
+
+
+def greedy_eq1(lib, rel, shown, liked, k, count, rho):
+    """Eq. 1-4 evaluated literally: each pick maximises rho rel + (1 - rho) Phi over unshown segments."""
+    t = 0.95 ** k
+    S, picks, scores = list(shown), [], []
+    for _ in range(count):
+        best, best_score = None, -np.inf
+        for m in range(len(lib)):
+            if m in S:
+                continue
+            min_d = min((1 - direct_sim(lib, m, i) for i in S), default=1.0)
+            max_sim = max((direct_sim(lib, m, j) for j in liked), default=0.0)
+            score = rho * rel[m] + (1 - rho) * (t * min_d + (1 - t) * max_sim)
+            if score > best_score:
+                best, best_score = m, score
+        picks.append(best)
+        scores.append(best_score)
+        S.append(best)
+    return picks, scores
+
+
+@pytest.mark.parametrize("k, shown, liked", [(0, [], []), (1, [3, 40, 77], [40]), (7, [5, 6, 90], [6, 90]),
+                                             (30, [12, 13, 14, 15], [13])])
+def test_each_pick_maximises_equation_1_evaluated_directly(demo_library, k, shown, liked):
+    rel = np.random.default_rng(k).random(len(demo_library))
+    r = search_round(demo_library, rel, shown, liked, k, count=6, rho=0.5)
+    picks, scores = greedy_eq1(demo_library, rel, shown, liked, k, 6, 0.5)
+    assert r.candidates == picks and r.scores == pytest.approx(scores, rel=1e-6)
+
+
+def test_diversity_is_the_mean_pairwise_distance(demo_library):
+    segs = [0, 17, 50, 51, 120]
+    pairs = [(a, b) for i, a in enumerate(segs) for b in segs[i + 1:]]
+    assert diversity(demo_library, segs) == pytest.approx(np.mean([1 - direct_sim(demo_library, a, b)
+                                                                   for a, b in pairs]))
+    assert diversity(demo_library, [4]) == 0.0
 
 
 def test_diversity_term_spreads_candidates_out(demo_library):
-    rel = np.zeros(len(demo_library))
+    rel = np.linspace(0, 1, len(demo_library))
     spread = search_round(demo_library, rel, [], [], 0, count=6, rho=0.0)
-    by_relevance = search_round(demo_library, np.linspace(0, 1, len(demo_library)), [], [], 0, rho=1.0)
+    by_relevance = search_round(demo_library, rel, [], [], 0, rho=1.0)
+    assert by_relevance.candidates == list(range(len(demo_library) - 1, len(demo_library) - 7, -1))
     assert spread.diversity > by_relevance.diversity
-    assert spread.diversity == pytest.approx(diversity(demo_library, spread.candidates))
 
 
 def test_each_round_shows_new_segments(demo_library):
