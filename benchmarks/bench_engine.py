@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import dijkstra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core.fill import Filler  # noqa: E402
+from core.fill import Filler, brute_force, repetition_violation  # noqa: E402
 from core.library import Library, Segment, SegmentFeatures  # noqa: E402
 from core.search import relevance, search_round  # noqa: E402
 
@@ -75,6 +75,22 @@ def explicit_dijkstra(filler: Filler) -> tuple[float, float]:
     return build, time.perf_counter() - t0, float(dist[sink] - (K + 1) * 1e-12 - 1e-12)
 
 
+def repetition_gap(cases: int) -> dict:
+    """Optimality gap of the re-solved repetition rule against brute force on small random cases
+    (5 segments, 7 bars, no segment twice within 3 bars, no 2-bar source run twice)."""
+    gaps = []
+    for seed in range(cases):
+        lib = synthetic_library(5, seed)
+        rng = np.random.default_rng(seed)
+        f = Filler(lib, rng.random(7), np.full(7, 2.0), repeat_window=3, repeat_run=2)
+        plan = f.solve({})
+        best = brute_force(f, {})
+        gaps.append(plan.total_cost / best - 1)
+    gaps = np.array(gaps)
+    return {"cases": cases, "exact_fraction": round(float(np.mean(gaps < 1e-6)), 3),
+            "mean_gap": round(float(gaps.mean()), 4), "max_gap": round(float(gaps.max()), 4)}
+
+
 def main(quick: bool = False) -> dict:
     out: dict = {"fill": [], "dijkstra_check": None}
     sizes = (500, 2000) if quick else (500, 2000, 10000)
@@ -90,20 +106,28 @@ def main(quick: bool = False) -> dict:
             row = {"segments": M, "bars": K, "cost_matrices_s": round(t_setup, 4), "fill_s": round(t_fill, 4),
                    "refill_after_one_pin_change_s": round(t_refill, 4)}
             if M == 500 and K == 90:
-                b, d, cost = explicit_dijkstra(filler)
-                free = filler.solve({})
-                t_free, _ = timed(lambda: (filler._runs.clear(), filler.solve({}))[1])
+                # Dijkstra knows no repetition rule beyond consecutive bars: compare with it switched off
+                exact = Filler(lib, filler.bar_climax, filler.bar_durations, connect=filler.connect,
+                               repeat_window=1, repeat_run=0)
+                b, d, cost = explicit_dijkstra(exact)
+                free = exact.solve({})
+                t_free, _ = timed(lambda: (exact._runs.clear(), exact.solve({}))[1])
                 out["dijkstra_check"] = {"segments": M, "bars": K, "dp_s": round(t_free, 4),
                                          "scipy_graph_build_s": round(b, 4), "scipy_dijkstra_s": round(d, 4),
                                          "ratio_dijkstra_over_dp": round(d / t_free, 2),
                                          "dp_cost": free.total_cost, "dijkstra_cost": cost,
                                          "same_cost": bool(np.isclose(free.total_cost, cost, rtol=1e-5))}
+            violations = sum(repetition_violation(plan.segments[:q + 1], {10, K // 2}, filler._source_order(),
+                                                  filler.repeat_window, filler.repeat_run) is not None
+                             for q in range(K))
+            row["bars_breaking_the_repetition_rule"] = violations
             out["fill"].append(row)
             print(json.dumps(row), file=sys.stderr)
         rel = relevance(np.random.default_rng(0).random(90), 5, lib)
         t_search, _ = timed(lambda: search_round(lib, rel, list(range(12)), [3, 7], 2))
         out.setdefault("feedback_round_s", {})[M] = round(t_search, 5)
 
+    out["repetition_rule_gap"] = repetition_gap(cases=4 if quick else 12)
     with tempfile.TemporaryDirectory() as cache:
         os.environ["CHOREO_CACHE"] = cache
         from resources.demo import demo_library_folder

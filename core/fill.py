@@ -38,6 +38,9 @@ STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
 DEFAULT_STRETCH_WEIGHT = 0.2
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
+DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
+DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twice
+REPEAT_SEARCH_NODES = 64  # re-solves the exact search under the repetition rule may spend
 
 
 def _unit(a: np.ndarray) -> np.ndarray:
@@ -156,6 +159,7 @@ class Filler:
     connect : [M, M] C_connect; computed from the library when not given (the
         costly part, reusable across songs)
     allowed : [M] bool, segments that may fill free bars (e.g. a tag filter); pins are exempt
+    repeat_window, repeat_run : the repetition rule (see ``repetition_violation``); 0 switches a part off
     """
 
     lib: Library
@@ -165,6 +169,8 @@ class Filler:
     stretch_weight: float = DEFAULT_STRETCH_WEIGHT
     connect: np.ndarray | None = None
     allowed: np.ndarray | None = None
+    repeat_window: int = DEFAULT_REPEAT_WINDOW
+    repeat_run: int = DEFAULT_REPEAT_RUN
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
 
     def __post_init__(self) -> None:
@@ -195,13 +201,23 @@ class Filler:
     def n_bars(self) -> int:
         return len(self.bar_climax)
 
-    def _solve_run(self, a: int, b: int, left: int | None, right: int | None) -> tuple[list[int], float]:
-        """Best segments for free bars a..b-1 between fixed neighbours (None at the song's ends)."""
-        key = (a, b, left, right)
+    def _node(self, q: int, banned: dict[int, set[int]]) -> np.ndarray:
+        if q not in banned:
+            return self.node[q]
+        row = self.node[q].copy()
+        row[list(banned[q])] = np.inf
+        return row
+
+    def _solve_run(self, a: int, b: int, left: int | None, right: int | None,
+                   banned: dict[int, set[int]] | None = None) -> tuple[list[int], float]:
+        """Best segments for free bars a..b-1 between fixed neighbours (None at the song's ends),
+        ``banned`` segments excluded from their bars."""
+        banned = {q: m for q, m in (banned or {}).items() if a <= q < b and m}
+        key = (a, b, left, right, frozenset((q, x) for q, ms in banned.items() for x in ms))
         if key in self._runs:
             self._runs.move_to_end(key)
             return self._runs[key]
-        cost = self.node[a] + (self.edge[left] if left is not None else 0)
+        cost = self._node(a, banned) + (self.edge[left] if left is not None else 0)
         back = []
         total = np.empty_like(self.edge_t)
         cols = np.arange(self.edge_t.shape[0])
@@ -210,7 +226,7 @@ class Filler:
             np.add(self.edge_t, cost[None, :], out=total)
             arg = np.argmin(total, axis=1)
             back.append(arg)
-            cost = total[cols, arg] + self.node[q]
+            cost = total[cols, arg] + self._node(q, banned)
         if right is not None:
             cost = cost + self.edge[:, right]
         last = int(np.argmin(cost))
@@ -227,12 +243,73 @@ class Filler:
         return path, best
 
     def solve(self, pins: dict[int, int] | None = None) -> Fill:
-        """The minimum-cost plan with ``pins`` (bar -> segment index) fixed."""
+        """The minimum-cost plan with ``pins`` (bar -> segment index) fixed, under the repetition rule.
+
+        The rule is kept by a best-first search over bans: the exact fill runs; its
+        first break of the rule (in bar order) branches into one ban per bar that
+        could mend it (that segment excluded from that bar), each branch re-solves
+        only the runs holding banned bars, and the cheapest open branch goes next.
+        The first branch that keeps the rule is the exact optimum under it. After
+        REPEAT_SEARCH_NODES branches the search dives greedily from the cheapest
+        open one instead; the benchmark measures the gap to brute force.
+        """
         pins = dict(pins or {})
         K = self.n_bars
         for q, m in pins.items():
             if not 0 <= q < K:
                 raise LibraryError(f"pin on bar {q}: the song has bars 0-{K - 1}")
+        source = self._source_order()
+        pinned = set(pins)
+
+        def node(banned: dict[int, set[int]]):
+            segments = self._solve_pinned(pins, banned)
+            return self.plan_of(segments, pinned).total_cost, banned, segments
+
+        def children(banned, segments):
+            found = repetition_violation(segments, pinned, source, self.repeat_window, self.repeat_run, True)
+            if found is None:
+                return None
+            out = []
+            for q, m in found:
+                if m in banned.get(q, ()) or len(banned.get(q, ())) >= int(self.fits[q].sum()) - 1:
+                    continue
+                trial = {k: set(v) for k, v in banned.items()}
+                trial.setdefault(q, set()).add(m)
+                try:
+                    out.append(node(trial))
+                except LibraryError:
+                    pass  # no admissible sequence with this ban
+            return out
+
+        # best first: a node's cost bounds every plan that keeps its bans, and every plan
+        # that mends a break keeps one of its children's bans, so the first rule-abiding
+        # node taken from the frontier is optimal
+        frontier = [node({})]
+        cost, banned, segments = frontier[0]
+        for _ in range(REPEAT_SEARCH_NODES):
+            if not frontier:
+                break
+            cost, banned, segments = frontier.pop(min(range(len(frontier)), key=lambda i: frontier[i][0]))
+            kids = children(banned, segments)
+            if kids is None:
+                return self.plan_of(segments, pinned)
+            frontier += kids
+        # the search budget is spent: dive from the cheapest open node, mending one break at a time
+        if frontier:
+            cost, banned, segments = min(frontier, key=lambda n: n[0])
+        for _ in range(4 * K):
+            kids = children(banned, segments)
+            if not kids:
+                break
+            cost, banned, segments = min(kids, key=lambda n: n[0])
+        return self.plan_of(segments, pinned)
+
+    def _source_order(self) -> np.ndarray:
+        """[M, 2] (dance, bar) of each segment: consecutive bars of one dance follow each other."""
+        return np.array([[s.dance, s.bar] for s in self.lib.segments])
+
+    def _solve_pinned(self, pins: dict[int, int], banned: dict[int, set[int]]) -> np.ndarray:
+        K = self.n_bars
         segments = np.empty(K, dtype=int)
         fixed = sorted(pins)
         bounds = [-1] + fixed + [K]
@@ -240,9 +317,9 @@ class Filler:
             if hi < K:
                 segments[hi] = pins[hi]
             if hi - lo > 1:
-                path, _ = self._solve_run(lo + 1, hi, pins.get(lo), pins.get(hi))
+                path, _ = self._solve_run(lo + 1, hi, pins.get(lo), pins.get(hi), banned)
                 segments[lo + 1:hi] = path
-        return self.plan_of(segments, set(fixed))
+        return segments
 
     def plan_of(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> Fill:
         """The Fill and its costs for a given segment per bar (pinned bars may exceed the stretch range)."""
@@ -263,6 +340,60 @@ class Filler:
         return Fill([BarChoice(int(q), int(segments[q]), ids[segments[q]], int(q) in pinned, float(connect[q]),
                                float(music[q]), float(stretch[q]), float(self.factor[q, segments[q]]))
                      for q in bars], total)
+
+
+def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,
+                         run: int, every_choice: bool = False):
+    """The first break of the repetition rule as (bar, segment) to move, or None.
+
+    The rule: no segment twice within ``window`` bars, and no run of ``run``
+    consecutive source bars (one dance, bars b, b + 1, ...; ``source`` [M, 2] is
+    each segment's (dance, bar)) played twice in the dance. The bar to move is
+    the later free one; repeats between pinned bars are the user's choice. With
+    ``every_choice``, the list of every free (bar, segment) whose change would
+    mend this break.
+    """
+    last: dict[int, int] = {}
+    for q, m in enumerate(segments):
+        p = last.get(int(m))
+        if p is not None and q - p < window:
+            free = [(j, int(m)) for j in (q, p) if j not in pinned]
+            if free:
+                return free if every_choice else free[0]
+        last[int(m)] = q
+    if run < 2:
+        return None
+    seen: dict[tuple, int] = {}
+    src = source[np.asarray(segments)]
+    follows = (src[1:, 0] == src[:-1, 0]) & (src[1:, 1] == src[:-1, 1] + 1)  # bar q + 1 continues bar q
+    for q in range(run - 1, len(segments)):
+        if not follows[q - run + 1:q].all():
+            continue
+        key = tuple(int(m) for m in segments[q - run + 1:q + 1])
+        first = seen.setdefault(key, q)
+        if first <= q - run:
+            bars = list(range(q, q - run, -1)) + list(range(first, first - run, -1))
+            free = [(j, int(segments[j])) for j in bars if j not in pinned]
+            if free:
+                return free if every_choice else free[0]
+    return None
+
+
+def brute_force(filler: Filler, pins: dict[int, int]) -> float:
+    """The least cost over every sequence that keeps the pins and the repetition rule, by
+    enumeration (M^K sequences: a reference for small cases only)."""
+    import itertools
+    K, M = filler.node.shape
+    source = filler._source_order()
+    best = np.inf
+    for combo in itertools.product(range(M), repeat=K):
+        if any(combo[q] != m for q, m in pins.items()):
+            continue
+        segments = np.array(combo)
+        if repetition_violation(segments, set(pins), source, filler.repeat_window, filler.repeat_run):
+            continue
+        best = min(best, filler.plan_of(segments, set(pins)).total_cost)
+    return best
 
 
 def layered_shortest_path(node: list[np.ndarray], edge: list[np.ndarray]) -> tuple[list[int], float]:

@@ -182,6 +182,14 @@ class Plan:
     def segment_ids(self) -> list[str | None]:
         return [p.segment for p in self.placements]
 
+    def segment_usage(self) -> dict[str, int]:
+        """How many placements play each library segment, most used first."""
+        counts: dict[str, int] = {}
+        for p in self.placements:
+            if p.segment is not None:
+                counts[p.segment] = counts.get(p.segment, 0) + 1
+        return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
     def index_at(self, t: float) -> int:
         """The index of the placement that dances song time ``t`` (clamped to the plan)."""
         starts = np.array([p.start for p in self.placements])
@@ -202,7 +210,7 @@ class Plan:
 
     def to_json(self) -> dict:
         data = {"method": self.method, "parameters": dict(self.parameters), "total_cost": float(self.total_cost),
-                "placements": [p.to_json() for p in self.placements]}
+                "placements": [p.to_json() for p in self.placements], "segment_usage": self.segment_usage()}
         if self.bar_based:
             data["bars"] = [{"index": q, "start": p.start, "end": p.end, "segment": p.segment, "pinned": p.pinned,
                              "stretch_factor": p.stretch_factor, "cost": {k: float(v) for k, v in p.cost.items()}}

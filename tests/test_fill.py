@@ -1,17 +1,16 @@
 """The exact fill with pins (eq. 5-9)."""
-import itertools
-
 import numpy as np
 import pytest
 
 from core.errors import LibraryError
-from core.fill import STRETCH_MAX, Filler, connect_costs
+from core.fill import STRETCH_MAX, Filler, brute_force, connect_costs
 
 
-def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5):
-    """A filler over the first segments of a library, for brute force."""
+def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5, window=1, run=0):
+    """A filler over the first segments of a library, for brute force (repetition rule off by default)."""
     rng = np.random.default_rng(seed)
-    f = Filler(lib, rng.random(n_bars), np.full(n_bars, float(np.median(lib.features.duration))), beta=beta)
+    f = Filler(lib, rng.random(n_bars), np.full(n_bars, float(np.median(lib.features.duration))), beta=beta,
+               repeat_window=window, repeat_run=run)
     keep = np.arange(n_segments)
     f.node = f.node[:, keep]
     f.edge = f.edge[np.ix_(keep, keep)]
@@ -22,17 +21,6 @@ def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5):
     return f
 
 
-def brute_force(f, pins):
-    K, M = f.node.shape
-    best = np.inf
-    for combo in itertools.product(range(M), repeat=K):
-        if any(combo[q] != m for q, m in pins.items()):
-            continue
-        cost = f.plan_of(np.array(combo), set(pins)).total_cost
-        best = min(best, cost)
-    return best
-
-
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("pins", [{}, {1: 3}, {0: 2, 3: 2}, {1: 4, 2: 5}])
 def test_fill_is_as_cheap_as_brute_force(demo_library, seed, pins):
@@ -40,6 +28,42 @@ def test_fill_is_as_cheap_as_brute_force(demo_library, seed, pins):
     plan = f.solve(pins)
     assert plan.total_cost == pytest.approx(brute_force(f, pins), rel=1e-5)
     assert all(plan.choices[q].segment == m and plan.choices[q].pinned for q, m in pins.items())
+
+
+def looping_filler(lib, seed, window, run):
+    """A small filler whose cheapest path would loop: segments 0 and 1 join almost for free."""
+    f = small_filler(lib, n_segments=6, n_bars=6, seed=seed, window=window, run=run)
+    rng = np.random.default_rng(seed)
+    f.connect = rng.uniform(0.5, 2.0, f.connect.shape).astype(np.float32)
+    f.connect[0, 1] = f.connect[1, 0] = 0.01
+    f.edge = (f.beta * f.connect).astype(np.float32)
+    np.fill_diagonal(f.edge, np.inf)
+    f.edge_t = np.ascontiguousarray(f.edge.T)
+    return f
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_repetition_rule_is_kept_at_the_constrained_optimum(demo_library, seed):
+    from core.fill import repetition_violation
+    source = small_filler(demo_library)._source_order()
+    loose = looping_filler(demo_library, seed, window=1, run=0).solve({})
+    assert repetition_violation(loose.segments, set(), source, 3, 0) is not None  # the rule has work to do
+    f = looping_filler(demo_library, seed, window=3, run=0)
+    plan = f.solve({})
+    assert repetition_violation(plan.segments, set(), source, 3, 0) is None
+    assert plan.total_cost == pytest.approx(brute_force(f, {}), rel=1e-6)  # the best-first search is exact
+
+
+def test_repetition_rule_examples():
+    from core.fill import repetition_violation
+    source = np.array([[0, b] for b in range(6)] + [[1, 0], [1, 1]])  # dance 0 bars 0-5, dance 1 bars 0-1
+    assert repetition_violation(np.array([0, 6, 0]), set(), source, 3, 0) == (2, 0)
+    assert repetition_violation(np.array([0, 6, 7, 0]), set(), source, 3, 0) is None
+    assert repetition_violation(np.array([0, 6, 0]), {2}, source, 3, 0) == (0, 0)  # the free one moves
+    assert repetition_violation(np.array([0, 6, 0]), {0, 2}, source, 3, 0) is None  # the user's choice
+    # the run 1-2-3 of dance 0 played twice, far apart
+    assert repetition_violation(np.array([1, 2, 3, 6, 7, 1, 2, 3]), set(), source, 1, 3) == (7, 3)
+    assert repetition_violation(np.array([1, 2, 3, 6, 7, 1, 2, 4]), set(), source, 1, 3) is None
 
 
 def test_total_cost_is_the_sum_of_the_reported_terms(demo_library):
@@ -65,7 +89,7 @@ def test_changing_one_pin_resolves_only_the_runs_beside_it(demo_library):
     solved = set(f._runs)
     f.solve({3: 0, 7: 2})
     new = set(f._runs) - solved
-    assert {(a, b) for a, b, _, _ in new} == {(4, 7), (8, 12)}
+    assert {(a, b) for a, b, *_ in new} == {(4, 7), (8, 12)}
 
 
 def test_connect_cost_follows_equations_7_to_9(demo_library):

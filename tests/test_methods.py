@@ -125,7 +125,8 @@ def test_random_walk_follows_graph_edges_and_its_seed(project, demo_library):
     idx = [lib.index(i) for i in a.segment_ids]
     for q in range(1, len(idx)):
         admissible = fits[q].copy()
-        admissible[idx[q - 1]] = False
+        admissible[idx[max(0, q - 7):q]] = False  # nothing played in the last 8 bars
+        assert admissible[idx[q]]
         edges = admissible & (C[idx[q - 1]] < threshold)
         if edges.any():
             assert edges[idx[q]]  # a successor along an edge of the motion graph

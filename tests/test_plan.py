@@ -55,3 +55,9 @@ def test_a_bad_placement_is_named_with_its_field(change, message):
     with pytest.raises(PlanError, match="placement 1") as err:
         Plan.from_json(data)
     assert message in str(err.value)
+
+
+def test_the_plan_reports_how_often_each_segment_is_used():
+    plan = Plan("m", {}, [placement(0, 2, segment="a:1"), placement(2, 4, segment="a:2"),
+                          placement(4, 6, segment="a:1"), placement(6, 8)], 0.0)
+    assert plan.to_json()["segment_usage"] == {"a:1": 2, "a:2": 1}

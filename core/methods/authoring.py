@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fill import DEFAULT_BETA, DEFAULT_STRETCH_WEIGHT, Filler, connect_cost_matrix, library_connect
+from ..fill import (DEFAULT_BETA, DEFAULT_REPEAT_RUN, DEFAULT_REPEAT_WINDOW, DEFAULT_STRETCH_WEIGHT, Filler,
+                    connect_cost_matrix, library_connect)
 from ..music.climax import bar_means
 from ..plan import Placement, Plan
 from .base import Method, Parameter, Request
@@ -23,6 +24,10 @@ class Authoring(Method):
     PARAMETERS = (
         Parameter("beta", DEFAULT_BETA, "weight of connection against music matching", low=0.0, high=1.0),
         Parameter("stretch_weight", DEFAULT_STRETCH_WEIGHT, "cost per octave of time stretch", low=0.0),
+        Parameter("repeat_window", DEFAULT_REPEAT_WINDOW, "no segment twice within this many bars (1: only "
+                  "not in two consecutive bars)", low=1),
+        Parameter("repeat_run", DEFAULT_REPEAT_RUN, "no run of this many consecutive source bars played twice "
+                  "(0: allowed)", low=0),
         Parameter("seed", 0, "breaks exact cost ties (0: none)", low=0),
     )
 
@@ -38,7 +43,8 @@ class Authoring(Method):
             song, lib = request.song, request.library
             bars = song.grid.bars
             filler = Filler(lib, song.bar_climax, bars[:, 1] - bars[:, 0], self.params["beta"],
-                            self.params["stretch_weight"], library_connect(lib), allowed)
+                            self.params["stretch_weight"], library_connect(lib), allowed,
+                            self.params["repeat_window"], self.params["repeat_run"])
             if self.params["seed"]:
                 # exact ties are broken by a perturbation far below any real cost difference
                 rng = np.random.default_rng(self.params["seed"])

@@ -6,8 +6,10 @@ threshold is estimated from a fixed sample of segment pairs, so the graph has
 about that fraction of all possible edges). One segment per bar, each of them
 within the stretch range of its bar: the walk starts anywhere, then moves to a
 successor drawn uniformly; a bar before a pin draws among successors that also
-have an edge into the pin when there are any. A walk that reaches a segment
-without admissible successors jumps to the best-connected admissible one.
+have an edge into the pin when there are any. Segments played in the last
+``repeat_window`` bars are not admissible (the engine's repetition window) while
+others are. A walk that reaches a segment without admissible successors jumps
+to the best-connected admissible one.
 Reproducible with ``seed``. Rows of C_connect are computed as the walk needs
 them: no [M, M] array.
 """
@@ -15,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fill import connect_cost_matrix, connect_cost_pairs, fits_stretch, stretch_factors
+from ..fill import DEFAULT_REPEAT_WINDOW, connect_cost_matrix, connect_cost_pairs, fits_stretch, stretch_factors
 from ..library import Library
 from ..plan import Placement, Plan
 from .authoring import previous_connect
@@ -47,6 +49,7 @@ class RandomWalk(Method):
     PARAMETERS = (
         Parameter("seed", 0, "random seed: the same seed gives the same dance", low=0),
         Parameter("quantile", 0.2, "edges are pairs whose connect cost is below this quantile", low=0.001, high=1.0),
+        Parameter("repeat_window", DEFAULT_REPEAT_WINDOW, "no segment twice within this many bars", low=1),
     )
 
     def _rows(self, lib: Library, m: int) -> np.ndarray:
@@ -69,7 +72,10 @@ class RandomWalk(Method):
                     connect[q] = self._rows(lib, int(segments[q - 1]))[pins[q]]
                 continue
             ok = fits[q].copy()
-            if q:
+            recent = segments[max(0, q - self.params["repeat_window"] + 1):q]
+            if (ok & ~np.isin(np.arange(len(ok)), recent)).any():
+                ok[recent] = False  # the engine's repetition window, while the library allows it
+            elif q:
                 ok[segments[q - 1]] = False
             if not ok.any():
                 raise MethodError(f"method random: no segment of the library fits bar {q} "
