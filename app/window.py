@@ -245,8 +245,7 @@ class MainWindow(QMainWindow):
         motion, seams = dance
         self.positions = joint_positions(motion)
         self.viewport.set_dance(motion.skeleton, self.positions, motion.fps)
-        from core.quality import evaluate
-        self.inspector.show_quality(evaluate(motion, self.project.library.roles, self.project.song.grid.beats, seams))
+        self.inspector.show_quality(self.project.quality_report())
 
     def refresh_bars(self) -> None:
         if self.project._song is None:

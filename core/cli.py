@@ -176,8 +176,7 @@ def cmd_generate(args) -> None:
     pinned = sum(p.pinned for p in plan.placements)
     print(f"{args.out}: method {plan.method}, {song.n_bars} bars, {len(plan.placements)} placements "
           f"({pinned} pinned), {dance.n_frames} frames at {dance.fps:g} fps, total cost {plan.total_cost:.4f}")
-    from .quality import evaluate
-    print(_metrics_text(evaluate(dance, lib.roles, song.grid.beats, seams)))
+    print(_metrics_text(project.quality_report(args.fps)))
 
 
 def cmd_methods(args) -> None:

@@ -171,6 +171,14 @@ class Project:
             self._dance = dance
         return self._dance
 
+    def quality_report(self, fps: float | None = None) -> dict:
+        """The quality metrics of the current dance (``core.quality``), with the foot-skating baselines."""
+        from .quality import evaluate, foot_skating_baselines
+        motion, seams = self.dance(fps)
+        report = evaluate(motion, self.library.roles, self.song.grid.beats, seams)
+        report.update(foot_skating_baselines(self.library, self.plan, self.song.features.duration))
+        return report
+
     def bar_placement(self, bar: int) -> Placement | None:
         """The placement that dances the middle of ``bar``."""
         if self.plan is None:

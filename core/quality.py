@@ -95,3 +95,20 @@ def evaluate(motion: Motion, roles: dict[str, int], music_beats: np.ndarray,
     if seams is not None:
         out.update(seam_quality(motion, seams))
     return out
+
+
+def library_foot_skating(lib) -> float:
+    """Mean ``foot_skating`` of the library's own dances on its reference skeleton (kept on the library)."""
+    cached = getattr(lib, "_foot_skating", None)
+    if cached is None:
+        cached = float(np.mean([foot_skating(d.motion, lib.roles) for d in lib.dances]))
+        lib._foot_skating = cached
+    return cached
+
+
+def foot_skating_baselines(lib, plan, duration: float) -> dict[str, float]:
+    """What a dance's foot skating compares with: the library's own dances, and the plan's source
+    spans played as they are (cut together, no joins, no foot clean-up, at the plan's speeds)."""
+    from .stitch import assemble
+    sources, _ = assemble(lib, plan, duration=duration, join="cut", feet=False)
+    return {"foot_skating_sources": foot_skating(sources, lib.roles), "foot_skating_library": library_foot_skating(lib)}

@@ -16,7 +16,8 @@ continuous across the seam. A window before a seam is the same correction run
 backwards in time. Blending moves the legs, so inside the windows the root is
 then corrected to keep a planted foot where it stands (no sliding) and the
 lowest foot point at the height it had before blending (no floating or sinking).
-Join policy ``"cut"`` concatenates without correction.
+Join policy ``"cut"`` concatenates without correction. Last, planted feet are
+held where they landed by leg IK (``core.motion.feet``).
 Before the first placement the dancer holds its first pose, after the last its last.
 """
 from __future__ import annotations
@@ -28,6 +29,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import ChoreoError
 from .library import Library
+from .motion.feet import foot_contacts, hold_planted_feet
 from .motion.features import headings, yaw_matrices
 from .motion.kinematics import joint_positions, resample
 from .motion.skeleton import Motion
@@ -51,8 +53,11 @@ def bar_placements(lib: Library, segments: Sequence[int], bars: np.ndarray,
 
 
 def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | None = None,
-             duration: float | None = None, join: str = "inertialise") -> tuple[Motion, np.ndarray]:
+             duration: float | None = None, join: str = "inertialise", feet: bool = True) -> tuple[Motion, np.ndarray]:
     """Stitch placements (song order, contiguous) into one dance on the library's skeleton.
+
+    With ``feet``, planted feet are held where they landed (``core.motion.feet``),
+    contacts taken from the pieces as placed, before any join corrected them.
 
     Returns the dance (frame f at time f / fps, lasting ``duration`` or to the
     last placement's end) and the frame index of every seam [P - 1].
@@ -100,8 +105,23 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     translations[last[-1]:] = translations[last[-1] - 1]
     seams = first[1:]
     dance = Motion(lib.skeleton, fps, rotations, translations)
-    if join == "cut":
-        return dance, seams
+    contacts = foot_contacts(joint_positions(dance), lib.roles, fps, lib.skeleton.scale()) if feet else None
+    if join != "cut":
+        dance = _inertialise(dance, placements, seams, fps, lib)
+    if feet:
+        # a pinned span keeps its own joint rotations, except in the join windows at its edges
+        editable = np.ones(n_frames, bool)
+        for p in placements:
+            if p.pinned:
+                editable[int(np.ceil((p.start + p.blend_in) * fps - 1e-9)):
+                         int(np.ceil((p.end - p.blend_out) * fps - 1e-9))] = False
+        dance = hold_planted_feet(dance, contacts, lib.roles, editable)
+    return dance, seams
+
+
+def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarray, fps: float,
+                 lib: Library) -> Motion:
+    n_frames = dance.n_frames
     after = np.array([p.blend_in for p in placements[1:]])
     before = np.array([p.blend_out for p in placements[:-1]])
     forward = after > 0
@@ -112,7 +132,7 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
         reverse = lambda m: Motion(m.skeleton, m.fps, m.rotations[::-1].copy(), m.translations[::-1].copy())
         dance = reverse(_join(reverse(dance), n_frames - seams[backward],
                               np.round(before[backward] * fps).astype(int), lib))
-    return dance, seams
+    return dance
 
 
 def _seam_windows(seams: np.ndarray, h: np.ndarray, n_frames: int) -> tuple[np.ndarray, ...]:

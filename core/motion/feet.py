@@ -1,0 +1,134 @@
+"""Foot contacts and the clean-up that keeps planted feet where they landed.
+
+Contacts are detected on the source motion (in a stitched dance: on the pieces
+as placed, before any join corrected them), per foot, from the height and
+horizontal speed of heel (the foot joint) and toe, with hysteresis: a contact
+starts where the lower of heel and toe is within CONTACT_ON of its standing
+height and the foot moves slower than SPEED_ON, and lasts until it rises past
+CONTACT_OFF or moves faster than SPEED_OFF (heights in skeleton scales, speeds
+in scales per second).
+
+The clean-up holds each planted foot at the position where its contact began,
+by two-bone IK of hip, knee and ankle (the knee stays in the plane it bends in,
+the reach is clamped so the knee never snaps straight, the foot keeps its world
+orientation), blending in and out over BLEND frames around each contact. A
+foot that does not slide is left exactly as it is.
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .kinematics import global_transforms
+from .skeleton import Motion
+
+CONTACT_ON, CONTACT_OFF = 0.02, 0.04
+SPEED_ON, SPEED_OFF = 0.3, 0.6
+BLEND = 4
+MAX_REACH = 0.999  # of the leg's length
+SIDES = ("left", "right")
+log = logging.getLogger("choreo")
+
+
+def hysteresis(start: np.ndarray, stay: np.ndarray) -> np.ndarray:
+    """[T, ...] bool: on where ``start``, then on while ``stay``, off elsewhere (vectorised latch)."""
+    T = len(start)
+    decided = start | ~stay  # frames whose state does not depend on the past
+    idx = np.where(decided, np.arange(T).reshape(-1, *([1] * (start.ndim - 1))), -1)
+    last = np.maximum.accumulate(idx, axis=0)
+    return np.where(last >= 0, np.take_along_axis(start, np.maximum(last, 0), axis=0), False)
+
+
+def foot_contacts(positions: np.ndarray, roles: dict[str, int], fps: float, scale: float) -> np.ndarray:
+    """[T, 2] bool contacts of the left and right foot from joint positions [T, J, 3]."""
+    heel = positions[:, [roles["left_foot"], roles["right_foot"]]]
+    toe = positions[:, [roles["left_toe"], roles["right_toe"]]]
+    standing = lambda y: y - np.percentile(y, 5, axis=0)
+    low = np.minimum(standing(heel[..., 1]), standing(toe[..., 1])) / scale
+    speed = np.linalg.norm(np.gradient(heel[..., [0, 2]], axis=0), axis=-1) * fps / scale
+    return hysteresis((low < CONTACT_ON) & (speed < SPEED_ON), (low < CONTACT_OFF) & (speed < SPEED_OFF))
+
+
+def _chains(motion: Motion, roles: dict[str, int]) -> list[tuple[int, int, int]] | None:
+    """(hip, knee, ankle) joint indices per side, or None when a leg is not a direct two-bone chain."""
+    parents = motion.skeleton.parents
+    chains = []
+    for side in SIDES:
+        hip, knee, ankle = roles[f"{side}_hip"], roles[f"{side}_knee"], roles[f"{side}_foot"]
+        if parents[knee] != hip or parents[ankle] != knee:
+            return None
+        chains.append((hip, knee, ankle))
+    return chains
+
+
+def _swing(a: np.ndarray, b: np.ndarray) -> Rotation:
+    """The smallest rotations [n] turning directions a [n, 3] onto b [n, 3]."""
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = np.arctan2(s[:, 0], (a * b).sum(1))
+    return Rotation.from_rotvec(np.where(s > 1e-12, axis / np.maximum(s, 1e-12), 0.0) * angle[:, None])
+
+
+def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int],
+                      editable: np.ndarray | None = None) -> Motion:
+    """The motion with each foot held where its contacts [T, 2] began (see the module docstring);
+    only frames where ``editable`` [T] is true change (e.g. not a pinned span)."""
+    chains = _chains(motion, roles)
+    if chains is None:
+        log.warning("the legs are not hip-knee-ankle chains; feet are left as they are")
+        return motion
+    T, J = motion.n_frames, motion.skeleton.n_joints
+    rotations = motion.rotations.copy()
+    glob, pos = global_transforms(motion)
+    glob_q = glob.as_quat().reshape(T, J, 4)
+    frames = np.arange(T)
+    for side, (hip, knee, ankle) in enumerate(chains):
+        on = contacts[:, side]
+        if not on.any():
+            continue
+        # where each contact began: the ankle position at its first frame, held until it ends
+        begin = np.flatnonzero(on & ~np.concatenate([[False], on[:-1]]))
+        landed = np.maximum.accumulate(np.where(np.isin(frames, begin), frames, 0))
+        # weights: 1 in contact, ramping over BLEND frames before and after; the held point of
+        # a ramp is that of the nearest contact
+        dist_after = frames - np.maximum.accumulate(np.where(on, frames, -10 * T))
+        dist_before = np.minimum.accumulate(np.where(on, frames, 10 * T)[::-1])[::-1] - frames
+        w = np.clip(1 - np.minimum(dist_after, dist_before) / (BLEND + 1), 0, 1)
+        if editable is not None:
+            w = w * editable
+        anchor = np.where(on, landed, np.where(dist_after <= dist_before,
+                                               landed[np.clip(frames - dist_after, 0, T - 1)],
+                                               np.clip(frames + dist_before, 0, T - 1)))
+        sel = np.flatnonzero(w > 0)
+        H, K, A = pos[sel, hip], pos[sel, knee], pos[sel, ankle]
+        target = A + w[sel, None] * (pos[anchor[sel], ankle] - A)
+        if np.abs(target - A).max() < 1e-9:
+            continue
+        l1 = np.linalg.norm(K - H, axis=1)
+        l2 = np.linalg.norm(A - K, axis=1)
+        to = target - H
+        d_now = np.linalg.norm(A - H, axis=1)
+        d = np.clip(np.linalg.norm(to, axis=1), np.abs(l1 - l2) + 1e-6,
+                    np.maximum(MAX_REACH * (l1 + l2), d_now))  # no knee pops; a straight leg stays as it was
+        u = to / np.maximum(np.linalg.norm(to, axis=1, keepdims=True), 1e-12)
+        bend = (K - H) - ((K - H) * u).sum(1, keepdims=True) * u  # the knee's side of the hip-target line, kept
+        bend /= np.maximum(np.linalg.norm(bend, axis=1, keepdims=True), 1e-12)
+        cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2 * l1 * d), -1, 1)
+        K2 = H + l1[:, None] * (cos_a[:, None] * u + np.sqrt(1 - cos_a ** 2)[:, None] * bend)
+        A2 = H + d[:, None] * u
+        hip_g = Rotation.from_quat(glob_q[sel, hip])
+        knee_g = Rotation.from_quat(glob_q[sel, knee])
+        swing1 = _swing(K - H, K2 - H)
+        hip_new = swing1 * hip_g
+        swing2 = _swing(swing1.apply(A - K), A2 - K2)
+        knee_new = swing2 * swing1 * knee_g
+        parent = motion.skeleton.parents[hip]
+        parent_g = Rotation.from_quat(glob_q[sel, parent]) if parent >= 0 else Rotation.identity(len(sel))
+        rotations[sel, hip] = (parent_g.inv() * hip_new).as_quat()
+        rotations[sel, knee] = (hip_new.inv() * knee_new).as_quat()
+        rotations[sel, ankle] = (knee_new.inv() * Rotation.from_quat(glob_q[sel, ankle])).as_quat()
+    return Motion(motion.skeleton, motion.fps, rotations, motion.translations)
