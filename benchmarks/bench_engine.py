@@ -117,10 +117,8 @@ def main(quick: bool = False) -> dict:
                                          "ratio_dijkstra_over_dp": round(d / t_free, 2),
                                          "dp_cost": free.total_cost, "dijkstra_cost": cost,
                                          "same_cost": bool(np.isclose(free.total_cost, cost, rtol=1e-5))}
-            violations = sum(repetition_violation(plan.segments[:q + 1], {10, K // 2}, filler._source_order(),
-                                                  filler.repeat_window, filler.repeat_run) is not None
-                             for q in range(K))
-            row["bars_breaking_the_repetition_rule"] = violations
+            row["keeps_repetition_rule"] = repetition_violation(
+                plan.segments, {10, K // 2}, filler._source_order(), filler.repeat_window, filler.repeat_run) is None
             out["fill"].append(row)
             print(json.dumps(row), file=sys.stderr)
         rel = relevance(np.random.default_rng(0).random(90), 5, lib)
