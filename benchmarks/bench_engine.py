@@ -38,7 +38,8 @@ def synthetic_library(M: int, seed: int = 0) -> Library:
     f = SegmentFeatures(intensity=rng.random(M), climax=rng.random(M), rms=rng.random(M),
                         duration=rng.uniform(1.6, 2.4, M), entry_dir=unit((M, L, 3)), entry_rate=rng.standard_normal((M, L, 3)),
                         exit_dir=unit((M, L, 3)), exit_rate=rng.standard_normal((M, L, 3)),
-                        shape=rng.standard_normal((M, 240)), sim_scale=480.0)
+                        shape=rng.standard_normal((M, 240)), music=rng.standard_normal((M, 30)),
+                        motion=rng.standard_normal((M, 37)), sim_scale=480.0)
     segs = [Segment(f"s:{i}", 0, i, 0, 1, float(f.duration[i])) for i in range(M)]
     return Library(None, {}, 30.0, [], segs, f)
 

@@ -40,7 +40,9 @@ DEFAULT_STRETCH_WEIGHT = 0.2
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
 DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twice
-REPEAT_SEARCH_NODES = 64  # re-solves the exact search under the repetition rule may spend
+# the exact search under the repetition rule may spend about this many bar x segment x segment
+# steps of the dynamic programme (8 to 2,000 re-solves; about a second on 2 cores)
+REPEAT_SEARCH_WORK = 3e9
 
 
 def _unit(a: np.ndarray) -> np.ndarray:
@@ -247,11 +249,13 @@ class Filler:
 
         The rule is kept by a best-first search over bans: the exact fill runs; its
         first break of the rule (in bar order) branches into one ban per bar that
-        could mend it (that segment excluded from that bar), each branch re-solves
-        only the runs holding banned bars, and the cheapest open branch goes next.
-        The first branch that keeps the rule is the exact optimum under it. After
-        REPEAT_SEARCH_NODES branches the search dives greedily from the cheapest
-        open one instead; the benchmark measures the gap to brute force.
+        could mend it (that segment excluded from that bar); each branch re-solves
+        only the runs holding banned bars, when it is the cheapest open one. The
+        first branch that keeps the rule is the exact optimum under it. Past the
+        budget, every remaining repeat of the cheapest
+        solved branch is banned at once and re-solved until none is left; the
+        benchmark measures the gap to brute force. The budget is REPEAT_SEARCH_WORK
+        steps of the dynamic programme, 8 to 2,000 re-solves.
         """
         pins = dict(pins or {})
         K = self.n_bars
@@ -260,48 +264,60 @@ class Filler:
                 raise LibraryError(f"pin on bar {q}: the song has bars 0-{K - 1}")
         source = self._source_order()
         pinned = set(pins)
+        rule = (source, self.repeat_window, self.repeat_run)
 
-        def node(banned: dict[int, set[int]]):
-            segments = self._solve_pinned(pins, banned)
-            return self.plan_of(segments, pinned).total_cost, banned, segments
+        def bannable(banned, q, m):
+            return m not in banned.get(q, ()) and len(banned.get(q, ())) < int(self.fits[q].sum()) - 1
 
-        def children(banned, segments):
-            found = repetition_violation(segments, pinned, source, self.repeat_window, self.repeat_run, True)
+        def with_ban(banned, q, m):
+            trial = {k: set(v) for k, v in banned.items()}
+            trial.setdefault(q, set()).add(m)
+            return trial
+
+        def solved(banned):
+            try:
+                segments = self._solve_pinned(pins, banned)
+            except LibraryError:
+                return None  # no admissible sequence with these bans
+            return self.plan_of(segments, pinned).total_cost, segments
+
+        # lazy best-first: a ban set waits with its parent's cost (a lower bound: bans only
+        # raise the cost) and is solved when it is the cheapest; a solved set that keeps the
+        # rule and is no dearer than every waiting bound is optimal under the rule
+        root = solved({})
+        if root is None:
+            raise LibraryError("no admissible sequence of segments fills the song between its pins")
+        frontier = [(root[0], True, {}, root[1])]  # (cost or bound, solved?, bans, segments)
+        spent = 1
+        best = frontier[0]
+        budget = int(np.clip(REPEAT_SEARCH_WORK / (K * self.node.shape[1] ** 2), 8, 2000))
+        while frontier and spent < budget:
+            i = min(range(len(frontier)), key=lambda k: (frontier[k][0], not frontier[k][1]))
+            cost, done, banned, segments = frontier.pop(i)
+            if not done:
+                result = solved(banned)
+                spent += 1
+                if result is not None:
+                    frontier.append((result[0], True, banned, result[1]))
+                continue
+            best = (cost, done, banned, segments)
+            found = repetition_violation(segments, pinned, *rule, every_choice=True)
             if found is None:
-                return None
-            out = []
-            for q, m in found:
-                if m in banned.get(q, ()) or len(banned.get(q, ())) >= int(self.fits[q].sum()) - 1:
-                    continue
-                trial = {k: set(v) for k, v in banned.items()}
-                trial.setdefault(q, set()).add(m)
-                try:
-                    out.append(node(trial))
-                except LibraryError:
-                    pass  # no admissible sequence with this ban
-            return out
-
-        # best first: a node's cost bounds every plan that keeps its bans, and every plan
-        # that mends a break keeps one of its children's bans, so the first rule-abiding
-        # node taken from the frontier is optimal
-        frontier = [node({})]
-        cost, banned, segments = frontier[0]
-        for _ in range(REPEAT_SEARCH_NODES):
-            if not frontier:
-                break
-            cost, banned, segments = frontier.pop(min(range(len(frontier)), key=lambda i: frontier[i][0]))
-            kids = children(banned, segments)
-            if kids is None:
                 return self.plan_of(segments, pinned)
-            frontier += kids
-        # the search budget is spent: dive from the cheapest open node, mending one break at a time
-        if frontier:
-            cost, banned, segments = min(frontier, key=lambda n: n[0])
-        for _ in range(4 * K):
-            kids = children(banned, segments)
-            if not kids:
+            frontier += [(cost, False, with_ban(banned, q, m), None) for q, m in found if bannable(banned, q, m)]
+        # out of budget: from the cheapest solved set, ban every later repeat at once and re-solve
+        solved_sets = [n for n in frontier if n[1]] or [best]
+        cost, _, banned, segments = min(solved_sets, key=lambda n: n[0])
+        for _ in range(K):
+            breaks = [(q, m) for q, m in repetition_breaks(segments, pinned, *rule) if bannable(banned, q, m)]
+            if not breaks:
                 break
-            cost, banned, segments = min(kids, key=lambda n: n[0])
+            for q, m in breaks:
+                banned = with_ban(banned, q, m)
+            result = solved(banned)
+            if result is None:
+                break
+            cost, segments = result
         return self.plan_of(segments, pinned)
 
     def _source_order(self) -> np.ndarray:
@@ -340,6 +356,30 @@ class Filler:
         return Fill([BarChoice(int(q), int(segments[q]), ids[segments[q]], int(q) in pinned, float(connect[q]),
                                float(music[q]), float(stretch[q]), float(self.factor[q, segments[q]]))
                      for q in bars], total)
+
+
+def repetition_breaks(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,
+                      run: int) -> list[tuple[int, int]]:
+    """Every (bar, segment) that repeats an earlier bar against the rule of ``repetition_violation``
+    (the later, free side of each repeat)."""
+    out = []
+    last: dict[int, int] = {}
+    for q, m in enumerate(segments):
+        p = last.get(int(m))
+        if p is not None and q - p < window and q not in pinned:
+            out.append((q, int(m)))
+        last[int(m)] = q
+    if run >= 2:
+        seen: set[tuple] = set()
+        src = source[np.asarray(segments)]
+        follows = (src[1:, 0] == src[:-1, 0]) & (src[1:, 1] == src[:-1, 1] + 1)
+        for q in range(run - 1, len(segments)):
+            if follows[q - run + 1:q].all():
+                key = tuple(int(m) for m in segments[q - run + 1:q + 1])
+                if key in seen and q not in pinned:
+                    out.append((q, int(segments[q])))
+                seen.add(key)
+    return out
 
 
 def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,

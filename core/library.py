@@ -31,14 +31,17 @@ from .motion.kinematics import drop_static_root, joint_positions, resample
 from .motion.roles import find_roles, mirror_pairs
 from .motion.skeleton import Motion, Skeleton
 from .music.analysis import analyze_song
-from .music.features import N_FEATURES, song_frame_features
+from .motion.perceptual import motion_features
+from .music.audio import SAMPLE_RATE, load_audio
+from .music.features import N_FEATURES, TZ_NAMES, beat_windows, song_frame_features, tzanetakis_features
 from .music.grid import BarGrid, grid_from_tempo, make_grid
 from .plan import Placement
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 # library-2: each dance keeps the 30-D frame features of its own music (music similarity)
 # library-3: link rates at a segment's ends by one-sided differences inside it; peak-based roughness
-LIBRARY_VERSION = b"library-3"
+# library-4: each segment's 30 Tzanetakis music features and 37 perceptual motion features
+LIBRARY_VERSION = b"library-4"
 Progress = Callable[[float, str], None]
 log = logging.getLogger("choreo")
 
@@ -76,8 +79,11 @@ class SegmentFeatures:
     intensity [M] mean W(f); climax [M] mean A'_s of the source bar; rms [M] mean
     RMS of the source bar; duration [M] s; entry_dir, entry_rate, exit_dir,
     exit_rate [M, L, 3] link directions and their rates at the first and last
-    frame; shape [M, D] descriptor for similarity; sim_scale: the median squared
-    shape distance, which sets how fast Sim falls.
+    frame; shape [M, D] descriptor for similarity; music [M, 30] the Tzanetakis
+    features of the source bar's music (NaN without music,
+    ``core.music.features.TZ_NAMES``); motion [M, 37] the perceptual motion
+    features (``core.motion.perceptual.MOTION_NAMES``); sim_scale: the median
+    squared shape distance, which sets how fast Sim falls.
     """
 
     intensity: np.ndarray
@@ -89,6 +95,8 @@ class SegmentFeatures:
     exit_dir: np.ndarray
     exit_rate: np.ndarray
     shape: np.ndarray
+    music: np.ndarray
+    motion: np.ndarray
     sim_scale: float
 
 
@@ -329,8 +337,8 @@ def _cut(dance_index: int, name: str, grid: BarGrid, n_frames: int, fps: float, 
                     float(bars[k, 1] - bars[k, 0])) for k in np.flatnonzero(ok)]
 
 
-def _dance_features(dance: Dance, segs: list[Segment], roles: dict[str, int],
-                    bar_climax: np.ndarray | None, bar_rms: np.ndarray | None) -> dict[str, np.ndarray]:
+def _dance_features(dance: Dance, segs: list[Segment], roles: dict[str, int], bar_climax: np.ndarray | None,
+                    bar_rms: np.ndarray | None, audio: Path | None) -> dict[str, np.ndarray]:
     motion = dance.motion
     scale = motion.skeleton.scale()
     pos = joint_positions(motion)
@@ -346,7 +354,14 @@ def _dance_features(dance: Dance, segs: list[Segment], roles: dict[str, int],
     exit_rate = (v[stop - 1] - v[stop - 2]) * motion.fps
     out = {"intensity": mean_w, "duration": np.array([s.duration for s in segs]),
            "entry_dir": v[start], "entry_rate": entry_rate, "exit_dir": v[stop - 1], "exit_rate": exit_rate,
-           "shape": np.stack([shape_descriptor(pos[a:b], roles, scale) for a, b in zip(start, stop)])}
+           "shape": np.stack([shape_descriptor(pos[a:b], roles, scale) for a, b in zip(start, stop)]),
+           "motion": motion_features(pos, roles, motion.fps, scale, start, stop)}
+    if audio is not None:
+        spans = np.stack([start, stop], axis=1) / motion.fps + dance.music_offset
+        out["music"] = tzanetakis_features(load_audio(audio), SAMPLE_RATE, spans,
+                                           beat_windows(spans, dance.grid.beats + dance.music_offset))
+    else:
+        out["music"] = np.full((len(segs), len(TZ_NAMES)), np.nan)
     if bar_climax is not None:
         out["climax"], out["rms"] = bar_climax[bars], bar_rms[bars]
     else:
@@ -409,7 +424,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
             if segs:
                 dances.append(dance)
                 segments += segs
-                parts.append(_dance_features(dance, segs, roles, climax, rms))
+                parts.append(_dance_features(dance, segs, roles, climax, rms, audio))
     if len(segments) < 2:
         raise LibraryError(f"{folder}: yields {len(segments)} bar segments; at least 2 are needed")
     lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder),
