@@ -60,6 +60,35 @@ def cmd_library_info(args) -> None:
              f"skeleton: {lib.skeleton.n_joints} joints (reference: {lib.dances[0].name})"]
     lines += [f"  {d['name']}: {d['frames']} frames, {d['tempo']} bpm" for d in data["dances"]]
     lines += [f"  {s['id']}  bar {s['bar']}  {s['duration']:.3f} s" for s in data["segments"]]
+    if args.features:
+        from .motion.perceptual import MOTION_NAMES
+        from .music.features import TZ_NAMES
+        f = lib.features
+        for row, music, motion in zip(data["segments"], f.music, f.motion):
+            row["music_features"] = {k: (None if np.isnan(v) else round(float(v), 5)) for k, v in zip(TZ_NAMES, music)}
+            row["motion_features"] = {k: round(float(v), 5) for k, v in zip(MOTION_NAMES, motion)}
+        lines.append(f"features: {len(TZ_NAMES)} music and {len(MOTION_NAMES)} motion features per segment (--json)")
+    if args.correlations:
+        from .methods.features import library_correlations
+        from .motion.perceptual import MOTION_NAMES
+        from .music.features import TZ_NAMES
+        f = lib.features
+        corr = library_correlations(lib, args.min_r)
+        has = ~np.isnan(f.music).any(axis=1)
+
+        def rows(table, x, y):
+            out = []
+            for g, m, r in table:
+                g, m = int(g), int(m)
+                slope = r * y[:, m].std() / max(x[:, g].std(), 1e-12)
+                out.append({"music": TZ_NAMES[g], "motion": MOTION_NAMES[m], "r": round(float(r), 4),
+                            "slope": float(slope), "intercept": float(y[:, m].mean() - slope * x[:, g].mean())})
+            return out
+        data["correlations"] = {"min_r": args.min_r, "level": rows(corr.level, f.music[has], f.motion[has]),
+                                "change": rows(corr.change, f.music[has], f.motion[has])}
+        lines.append(f"correlations: {len(corr.level)} feature pairs and {len(corr.change)} change pairs "
+                     f"with |r| >= {args.min_r}")
+        lines += [f"  {c['music']} ~ {c['motion']}: r {c['r']:+.3f}" for c in data["correlations"]["level"]]
     _emit(args, data, "\n".join(lines))
 
 
@@ -281,6 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
     i = lib.add_parser("info", help="dances, skeleton and segments of a library")
     i.add_argument("lib")
     i.add_argument("--json", action="store_true")
+    i.add_argument("--features", action="store_true", help="each segment's music and motion features by name")
+    i.add_argument("--correlations", action="store_true", help="music-motion feature pairs that move together")
+    i.add_argument("--min-r", type=ranged(float, 0.0, 1.0), default=0.5, help="smallest |r| shown (default 0.5)")
     i.set_defaults(fn=cmd_library_info)
 
     def song_args(q):

@@ -58,15 +58,24 @@ def test_methods_lists_every_method_with_parameters():
     assert {p["name"]: p["default"] for p in similarity["parameters"]}["unit"] == "novelty"
 
 
-@pytest.mark.parametrize("method", ["similarity", "random"])
+def test_library_info_prints_features_and_correlations_by_name(demo_lib_file):
+    out = json.loads(choreo("library", "info", demo_lib_file, "--features", "--correlations", "--json").stdout)
+    seg = out["segments"][0]
+    assert len(seg["music_features"]) == 30 and len(seg["motion_features"]) == 37
+    assert "beat_P1" in seg["music_features"] and "footsteps" in seg["motion_features"]
+    assert all(abs(c["r"]) >= 0.5 for c in out["correlations"]["level"])
+
+
+@pytest.mark.parametrize("method", ["similarity", "random", "features"])
 def test_generate_with_another_method_keeps_the_pin(method, demo_song_path, demo_lib_file, tmp_path):
     info = json.loads(choreo("library", "info", demo_lib_file, "--json").stdout)
     seg = info["segments"][30]["id"]
     out, plan = tmp_path / "dance.bvh", tmp_path / "plan.json"
     choreo("generate", demo_song_path, "--library", demo_lib_file, "--out", out, "--pin", f"5={seg}",
-           "--plan-json", plan, "--method", method, "--param", "seed=2", "--tag", "demo=yes")
+           "--plan-json", plan, "--method", method, "--tag", "demo=yes",
+           *(["--param", "seed=2"] if method != "features" else ["--param", "beam=16"]))
     data = json.loads(plan.read_text())
-    assert data["method"] == method and data["parameters"]["seed"] == 2
+    assert data["method"] == method and data["parameters"]["seed" if method != "features" else "beam"] in (2, 16)
     pinned = [p for p in data["placements"] if p["pinned"]]
     assert [p["segment"] for p in pinned] == [seg]
     assert read_bvh(out).n_frames > 0

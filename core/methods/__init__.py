@@ -3,15 +3,17 @@
     authoring   the exact fill of the authoring paper (the default)
     similarity  music-similarity retrieval (Lee, Lee & Park 2012)
     random      a random walk through the motion graph (the baseline)
+    features    perceptual music/motion feature matching (J. W. Kim 2009)
 """
 from __future__ import annotations
 
 from .authoring import Authoring
 from .base import Method, MethodError, Parameter, Request
+from .features import FeatureMatching
 from .random_walk import RandomWalk
 from .similarity import Similarity
 
-METHODS: dict[str, type[Method]] = {m.name: m for m in (Authoring, Similarity, RandomWalk)}
+METHODS: dict[str, type[Method]] = {m.name: m for m in (Authoring, Similarity, RandomWalk, FeatureMatching)}
 DEFAULT_METHOD = "authoring"
 
 
