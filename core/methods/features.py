@@ -92,7 +92,7 @@ class FeatureMatching(Method):
         Parameter("successors", 20, "edges of the motion graph: best successors per segment", low=1),
         Parameter("beam", 64, "partial sequences kept per bar by the beam", low=1),
         Parameter("keep", 20, "complete sequences kept for the correlation rerank", low=1),
-        Parameter("search_nodes", 20000, "expansions of the branch and bound after the beam", low=0),
+        Parameter("search_nodes", 2000, "expansions of the branch and bound after the beam", low=0),
         Parameter("min_r", 0.5, "smallest |correlation| of a music-motion feature pair used", low=0.0, high=1.0),
         Parameter("repeat_window", 8, "no segment twice within this many bars, unless the music repeats", low=1),
         Parameter("repeat_music", 0.4, "bars repeat when D_music is below this fraction of its median", low=0.0),
