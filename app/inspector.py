@@ -15,6 +15,7 @@ class Inspector(QWidget):
     gridChanged = Signal(dict)
     parametersChanged = Signal(dict)
     methodChanged = Signal(str)
+    tagsChanged = Signal(dict)
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
@@ -28,10 +29,14 @@ class Inspector(QWidget):
             if reason:
                 item.setEnabled(False)
         self.method.activated.connect(lambda i: self.methodChanged.emit(self.method.itemData(i)))
+        self.tags = QComboBox()
+        self.tags.setToolTip("Search and generate only with dances that carry this tag in their JSON")
+        self.tags.activated.connect(lambda i: self.tagsChanged.emit(self.tags.itemData(i) or {}))
         self.fields = {k: QLabel("-") for k in ("bar", "segment", "dance", "connect", "music", "stretch",
                                                 "tempo", "meter", "bars")}
         form = QFormLayout()
         form.addRow("Method:", self.method)
+        form.addRow("Dances:", self.tags)
         for k, label in self.fields.items():
             form.addRow(k.capitalize() + ":", label)
         self.meter = QSpinBox()
@@ -80,6 +85,15 @@ class Inspector(QWidget):
         self.beta.setEnabled(method == "authoring")
         self.rho.setValue(rho)
         self.method.setCurrentIndex(self.method.findData(method))
+
+    def show_tags(self, available: list[tuple[str, str]], current: dict) -> None:
+        """The tag filter's choices: every dance, or the dances with one ``key=value`` tag."""
+        self.tags.clear()
+        self.tags.addItem("All dances", {})
+        for key, value in available:
+            self.tags.addItem(f"{key} = {value}", {key: value})
+        index = self.tags.findData(current) if current else 0
+        self.tags.setCurrentIndex(max(index, 0))
 
     def show_quality(self, metrics: dict) -> None:
         self.quality.setText("<br>".join(f"{k.replace('_', ' ')}: {v:.3f}" if isinstance(v, float)

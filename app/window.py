@@ -14,7 +14,7 @@ from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.motion.kinematics import joint_positions, resample
 from core.project import (UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
-                          toggle_like)
+                          set_tags, toggle_like)
 
 from .audio import Player
 from .candidates import CandidateGrid
@@ -156,6 +156,7 @@ class MainWindow(QMainWindow):
         self.inspector.gridChanged.connect(lambda v: self.push(set_grid(self.project, **v)))
         self.inspector.parametersChanged.connect(self.change_parameters)
         self.inspector.methodChanged.connect(self.change_method)
+        self.inspector.tagsChanged.connect(self.change_tags)
         self.inspector.earlier.clicked.connect(lambda: self.shift_downbeat(-1))
         self.inspector.later.clicked.connect(lambda: self.shift_downbeat(1))
         self.inspector.half.clicked.connect(lambda: self.scale_tempo(0.5))
@@ -218,13 +219,15 @@ class MainWindow(QMainWindow):
                                song.grid.beats, song.grid.bars)
         self.inspector.show_parameters(self.project.beats_per_bar, self.project.parameters_of("authoring")["beta"],
                                        self.project.rho, self.project.method)
+        lib = self.project.library
+        self.inspector.show_tags(sorted({(k, v) for d in lib.dances for k, v in d.tags.items()}), self.project.tags)
         self.refresh_bars()
 
     # -- document changes ------------------------------------------------------------------------------
     def on_project_changed(self, event: str) -> None:
         if event == "plan":
             self.show_dance()
-        elif event in ("grid", "parameters"):
+        elif event in ("grid", "parameters", "library"):
             if event == "grid":
                 self.candidates_of.clear()
             try:
@@ -373,6 +376,11 @@ class MainWindow(QMainWindow):
     def change_parameters(self, values: dict) -> None:
         if any(getattr(self.project, k) != v for k, v in values.items()):
             self.push(set_parameters(self.project, **values))
+
+    def change_tags(self, tags: dict) -> None:
+        if tags != self.project.tags:
+            self.candidates_of.clear()
+            self.push(set_tags(self.project, tags))
 
     def change_method(self, name: str) -> None:
         if name != self.project.method:

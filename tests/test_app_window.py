@@ -94,6 +94,22 @@ def test_choosing_another_method_regenerates_with_the_pins_kept(window, qtbot):
     assert w.undo.isClean()
 
 
+def test_the_tag_filter_restricts_the_dance_and_undoes(window, qtbot):
+    w = window
+    combo = w.inspector.tags
+    assert combo.itemText(0) == "All dances" and combo.findData({"demo": "yes"}) > 0
+    index = combo.findData({"demo": "yes"})
+    combo.setCurrentIndex(index)
+    combo.activated.emit(index)
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan is not None, timeout=30000)
+    assert w.project.tags == {"demo": "yes"}
+    lib = w.project.library
+    assert all(lib.dances[lib.dance_index(p.dance, p.mirrored)].tags == {"demo": "yes"} for p in w.project.plan.placements)
+    w.undo.undo()
+    qtbot.waitUntil(lambda: not w.busy, timeout=30000)
+    assert w.project.tags == {} and combo.currentIndex() == 0 and w.undo.isClean()
+
+
 def test_viewport_shows_the_dancer(window, qtbot):
     qtbot.wait(300)
     image = window.viewport.grabFramebuffer()
