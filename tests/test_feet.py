@@ -81,3 +81,16 @@ def test_stitched_dances_skate_less_than_their_sources(demo_library, demo_song_p
     assert report["foot_skating_library"] == pytest.approx(
         np.mean([__import__("core.quality", fromlist=["foot_skating"]).foot_skating(d.motion, demo_library.roles)
                  for d in demo_library.dances]))
+
+
+def test_on_real_mocap_the_dance_skates_no_more_than_the_librarys_own_dances(shared_bvh_dir, tmp_path, demo_song_path):
+    from core.library import build_library
+    from core.project import Project
+    for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
+        (tmp_path / f.name).write_bytes(f.read_bytes())
+    p = Project(song_path=str(demo_song_path))
+    p._library = build_library(tmp_path, bpm=120)
+    p.generate()
+    report = p.quality_report()
+    assert report["foot_skating"] <= report["foot_skating_library"]
+    assert report["foot_skating"] <= report["foot_skating_sources"]

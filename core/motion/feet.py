@@ -8,11 +8,12 @@ height and the foot moves slower than SPEED_ON, and lasts until it rises past
 CONTACT_OFF or moves faster than SPEED_OFF (heights in skeleton scales, speeds
 in scales per second).
 
-The clean-up holds each planted foot at the position where its contact began,
-by two-bone IK of hip, knee and ankle (the knee stays in the plane it bends in,
-the reach is clamped so the knee never snaps straight, the foot keeps its world
-orientation), blending in and out over BLEND frames around each contact. A
-foot that does not slide is left exactly as it is.
+The clean-up holds each planted foot as it is at its contact's flattest frame
+(heel and toe lowest): that position by two-bone IK of hip, knee and ankle (the
+knee stays in the plane it bends in, the reach is clamped so the knee never
+snaps straight) and that world orientation of the foot, blending in and out
+over BLEND frames around each contact. A foot that does not slide is left
+exactly as it is.
 """
 from __future__ import annotations
 
@@ -24,8 +25,8 @@ from scipy.spatial.transform import Rotation
 from .kinematics import global_transforms
 from .skeleton import Motion
 
-CONTACT_ON, CONTACT_OFF = 0.02, 0.04
-SPEED_ON, SPEED_OFF = 0.3, 0.6
+CONTACT_ON, CONTACT_OFF = 0.03, 0.05
+SPEED_ON, SPEED_OFF = 0.5, 1.0
 BLEND = 4
 MAX_REACH = 0.999  # of the leg's length
 SIDES = ("left", "right")
@@ -90,9 +91,14 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         on = contacts[:, side]
         if not on.any():
             continue
-        # where each contact began: the ankle position at its first frame, held until it ends
-        begin = np.flatnonzero(on & ~np.concatenate([[False], on[:-1]]))
-        landed = np.maximum.accumulate(np.where(np.isin(frames, begin), frames, 0))
+        # each contact holds the foot as it is at the contact's flattest frame (heel and toe lowest)
+        edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
+        begin, end = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        flatness = pos[:, ankle, 1] + pos[:, roles[f"{SIDES[side]}_toe"], 1]
+        flat = np.array([a + int(np.argmin(flatness[a:b])) for a, b in zip(begin, end)])
+        landed = np.zeros(T, int)
+        landed[begin] = flat
+        landed = np.maximum.accumulate(np.where(np.isin(frames, begin), landed, 0))
         # weights: 1 in contact, ramping over BLEND frames before and after; the held point of
         # a ramp is that of the nearest contact
         dist_after = frames - np.maximum.accumulate(np.where(on, frames, -10 * T))
@@ -130,5 +136,10 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         parent_g = Rotation.from_quat(glob_q[sel, parent]) if parent >= 0 else Rotation.identity(len(sel))
         rotations[sel, hip] = (parent_g.inv() * hip_new).as_quat()
         rotations[sel, knee] = (hip_new.inv() * knee_new).as_quat()
-        rotations[sel, ankle] = (knee_new.inv() * Rotation.from_quat(glob_q[sel, ankle])).as_quat()
+        # the planted foot keeps the orientation of that frame too (blended like the position)
+        own, held = glob_q[sel, ankle], glob_q[anchor[sel], ankle]
+        held = held * np.where((own * held).sum(1, keepdims=True) < 0, -1.0, 1.0)
+        foot = (1 - w[sel, None]) * own + w[sel, None] * held
+        foot /= np.linalg.norm(foot, axis=1, keepdims=True)
+        rotations[sel, ankle] = (knee_new.inv() * Rotation.from_quat(foot)).as_quat()
     return Motion(motion.skeleton, motion.fps, rotations, motion.translations)
