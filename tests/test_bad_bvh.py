@@ -5,28 +5,8 @@ import pytest
 from core.errors import BVHError
 from core.motion.bvh import parse_bvh, read_bvh
 from core.motion.kinematics import joint_positions
+from test_bvh import SIMPLE  # the two-joint file both test modules break in different ways
 
-SIMPLE = """HIERARCHY
-ROOT Hips
-{
-\tOFFSET 0 0 0
-\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-\tJOINT Arm
-\t{
-\t\tOFFSET 10 0 0
-\t\tCHANNELS 3 Xrotation Yrotation Zrotation
-\t\tEnd Site
-\t\t{
-\t\t\tOFFSET 0 5 0
-\t\t}
-\t}
-}
-MOTION
-Frames: 2
-Frame Time: 0.0333333
-0 100 0 0 0 0 0 0 0
-1 100 0 90 0 0 0 0 0
-"""
 ROW0, ROW1 = "0 100 0 0 0 0 0 0 0", "1 100 0 90 0 0 0 0 0"
 
 
