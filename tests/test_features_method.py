@@ -75,7 +75,8 @@ def small_context(seed, M=6, K=5, k=3):
     motion = rng.standard_normal((M, 5))
     succ = np.array([rng.choice([j for j in range(M) if j != i], size=k, replace=False) for i in range(M)])
     return {"d_music": np.abs(music[:, None] - music[None]).mean(-1), "motion": motion,
-            "repeats": np.zeros((K, K), bool), "fits": np.ones((K, M), bool), "succ": succ, "corr": None}
+            "repeats": np.zeros((K, K), bool), "fits": np.ones((K, M), bool), "succ": succ, "corr": None,
+            "unit_n": np.ones(K, int), "unit_of": {1: np.arange(M)}, "unit_end": np.arange(M)}
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -103,6 +104,23 @@ def test_correlations_find_a_motion_feature_that_follows_a_music_feature(demo_li
     pairs = {(int(g), int(m)): r for g, m, r in corr.level}
     assert pairs[(TZ_NAMES.index("rms_mean"), MOTION_NAMES.index("velocity_mean"))] == pytest.approx(1.0)
     assert all(abs(r) >= 0.5 for _, _, r in corr.level)
+
+
+def test_units_of_four_bars_dance_runs_of_four_consecutive_source_bars(demo_library, demo_song_path):
+    from core.project import Project
+    p = Project(song_path=str(demo_song_path), method="features", method_parameters={"features": {"unit_bars": 4}})
+    p._library = demo_library
+    pinned = demo_library.segments[50].id
+    p.pins = {6: pinned}
+    plan = p.generate()
+    seg = [demo_library.index(i) for i in plan.segment_ids]
+    src = [(demo_library.segments[m].dance, demo_library.segments[m].bar) for m in seg]
+    units = p.method_object().song_units(p.song.n_bars, {6: 50})
+    assert units[:3] == [(0, 4), (4, 2), (6, 1)]  # cut at the pin
+    assert plan.placements[6].segment == pinned
+    for a, k in units:
+        run = src[a:a + k]
+        assert all(d == run[0][0] and b == run[0][1] + i for i, (d, b) in enumerate(run))
 
 
 def test_a_song_that_repeats_itself_gets_repeated_moves(demo_library, tmp_path, capsys):

@@ -4,17 +4,21 @@ The changes from one bar of the music to another should be matched by changes
 of the same size in the motion, and music and motion features that move
 together in the library's own dances should move together in ours.
 
-- Features: the 30 Tzanetakis features of each song bar (beat and pitch
+- Units: ``unit_bars`` bars of the song (one by default, like the rest of the
+  engine; the thesis uses 16 beats), cut at the pins, against runs of as many
+  consecutive bars of one library dance.
+- Features: the 30 Tzanetakis features of each song unit (beat and pitch
   histograms over 16 beats around it, ``core.music.features``) and of each
   library segment's source bar; the 37 perceptual motion features of each
-  segment (``core.motion.perceptual``); each normalised to zero mean and unit
-  variance over the library.
+  segment (``core.motion.perceptual``), a run of several bars taking its bars'
+  means (an approximation of features over the run); each normalised to zero
+  mean and unit variance over the library.
 - Motion graph: each segment's ``successors`` best successors by C_connect
   (pins may follow any segment: the user's choice wins over the graph); where
   the music repeats an earlier bar, the move danced there is a candidate too.
 - Progression (eq. 3.8-3.9): D_music[i, j] and D_motion[i, j] are the mean
-  absolute differences of the normalised features of bars i, j and of the
-  segments chosen for them; a sequence costs sum_ij |D_music - D_motion|.
+  absolute differences of the normalised features of units i, j and of the
+  library units chosen for them; a sequence costs sum_ij |D_music - D_motion|.
   Searched by a beam of ``beam`` partial sequences over the bars, then a
   depth-first branch and bound seeded with the beam's best ``keep`` sequences
   (a partial sequence costs no more than any of its completions, so pruning
@@ -95,16 +99,37 @@ class FeatureMatching(Method):
         Parameter("search_nodes", 2000, "expansions of the branch and bound after the beam", low=0),
         Parameter("min_r", 0.5, "smallest |correlation| of a music-motion feature pair used", low=0.0, high=1.0),
         Parameter("repeat_window", 8, "no segment twice within this many bars, unless the music repeats", low=1),
-        Parameter("repeat_music", 0.4, "bars repeat when D_music is below this fraction of its median", low=0.0),
+        Parameter("repeat_music", 0.4, "units repeat when D_music is below this fraction of its median", low=0.0),
+        Parameter("unit_bars", 1, "bars per unit of song and library (the thesis: 16 beats, 4 bars of 4/4)",
+                  low=1, high=8),
     )
 
     # -- the pieces the search works with --------------------------------------------------------
+    def song_units(self, n_bars: int, pins: dict[int, int]) -> list[tuple[int, int]]:
+        """(first bar, bars) of each song unit: ``unit_bars`` bars at a time, cut at the pins
+        (a pinned bar is a unit of its own; a run's remainder is a shorter unit)."""
+        n, out, q = self.params["unit_bars"], [], 0
+        while q < n_bars:
+            if q in pins:
+                out.append((q, 1))
+                q += 1
+                continue
+            stop = min(n_bars, q + n, min([p for p in pins if p > q], default=n_bars))
+            out.append((q, stop - q))
+            q = stop
+        return out
+
     def prepare(self, request: Request) -> dict:
         lib, song = request.library, request.song
         f = lib.features
         bars = song.grid.bars
+        pins = request.pinned_bars()
+        units = self.song_units(len(bars), pins)
+        first = np.array([a for a, _ in units])
+        length = np.array([k for _, k in units])
+        spans = np.stack([bars[first, 0], bars[first + length - 1, 1]], axis=1)
         has_music = ~np.isnan(f.music).any(axis=1)
-        song_music = song_tzanetakis(song.path, bars, beat_windows(bars, song.grid.beats))
+        song_music = song_tzanetakis(song.path, spans, beat_windows(spans, song.grid.beats))
         ref = f.music[has_music] if has_music.any() else song_music
         m_mean, m_std = ref.mean(0), np.where(ref.std(0) > 1e-12, ref.std(0), 1.0)
         o_mean, o_std = f.motion.mean(0), np.where(f.motion.std(0) > 1e-12, f.motion.std(0), 1.0)
@@ -112,27 +137,55 @@ class FeatureMatching(Method):
         d_music = np.abs(music[:, None] - music[None]).mean(-1)
         median = float(np.median(d_music[np.triu_indices(len(music), 1)])) if len(music) > 1 else 1.0
         repeats = d_music < self.params["repeat_music"] * median
-        # a bar that repeats another is the same music: its motion should be the same move
+        # a unit that repeats another is the same music: its motion should be the same move
         d_music = np.where(repeats, 0.0, d_music)
-        fits = fits_stretch(stretch_factors(bars[:, 1] - bars[:, 0], f.duration)) & request.allowed_mask()
+        fits_bar = fits_stretch(stretch_factors(bars[:, 1] - bars[:, 0], f.duration)) & request.allowed_mask()
+        # library units: runs of k consecutive bars of one dance, k = each song unit's length;
+        # a unit's features are the means of its bars' (an approximation of features over the run)
+        M = len(lib)
+        src = np.array([[s.dance, s.bar] for s in lib.segments])
+        motion_z = _zscore(f.motion, o_mean, o_std)
+        table_start, table_n, unit_of = [], [], {}
+        for k in sorted(set(length.tolist())):
+            ok = np.ones(M, bool)
+            for i in range(1, k):
+                ok[:M - i] &= (src[i:, 0] == src[:-i, 0]) & (src[i:, 1] == src[:-i, 1] + i)
+                ok[M - i:] = False
+            starts = np.flatnonzero(ok)
+            unit_of[k] = np.full(M, -1)
+            unit_of[k][starts] = len(table_start) + np.arange(len(starts))
+            table_start += starts.tolist()
+            table_n += [k] * len(starts)
+        table_start, table_n = np.array(table_start, int), np.array(table_n, int)
+        csum = np.concatenate([np.zeros((1, motion_z.shape[1])), np.cumsum(motion_z, axis=0)])
+        unit_motion = (csum[table_start + table_n] - csum[table_start]) / table_n[:, None]
+        fits = np.zeros((len(units), len(table_start)), bool)
+        for u, (a, k) in enumerate(units):
+            cols = np.flatnonzero(table_n == k)
+            fits[u, cols] = np.all([fits_bar[a + i, table_start[cols] + i] for i in range(k)], axis=0)
         C = library_connect(lib)
-        k = min(self.params["successors"], len(lib) - 1)
-        succ = np.argpartition(np.where(np.eye(len(lib), dtype=bool), np.inf, C), k, axis=1)[:, :k]
+        kk = min(self.params["successors"], M - 1)
+        succ = np.argpartition(np.where(np.eye(M, dtype=bool), np.inf, C), kk, axis=1)[:, :kk]
         corr = library_correlations(lib, self.params["min_r"]) if has_music.any() else None
         if corr is None:
             log.warning("method features: the library has no music, so no correlations: ranking by progression alone")
-        return {"music": music, "d_music": d_music,
-                "repeats": repeats,
-                "motion": _zscore(f.motion, o_mean, o_std),
-                "lib_music": _zscore(f.music, m_mean, m_std), "fits": fits, "succ": succ, "corr": corr}
+        pinned_units = {u: int(unit_of[1][pins[a]]) for u, (a, k) in enumerate(units) if a in pins}
+        return {"music": music, "d_music": d_music, "repeats": repeats, "motion": unit_motion, "fits": fits,
+                "succ": succ, "unit_of": unit_of, "unit_n": length, "unit_start": table_start,
+                "unit_end": table_start + table_n - 1, "corr": corr, "units": units, "pins": pinned_units}
 
     def candidates_at(self, ctx: dict, q: int, last: int | None, used: list[int], pins: dict[int, int]) -> np.ndarray:
-        """Segments that may follow ``last`` at bar q given the sequence so far ``used``."""
+        """Library units that may follow unit ``last`` at song unit q given the units so far ``used``."""
         if q in pins:
             return np.array([pins[q]])
-        cands = np.flatnonzero(ctx["fits"][q]) if last is None else ctx["succ"][last]
-        # where the music repeats an earlier bar, the move danced there is a candidate too
-        echoes = [used[p] for p in np.flatnonzero(ctx["repeats"][q, :len(used)])]
+        n = int(ctx["unit_n"][q])
+        if last is None:
+            cands = np.flatnonzero(ctx["fits"][q])
+        else:
+            cands = ctx["unit_of"][n][ctx["succ"][ctx["unit_end"][last]]]
+            cands = cands[cands >= 0]
+        # where the music repeats an earlier unit, the move danced there is a candidate too
+        echoes = [used[p] for p in np.flatnonzero(ctx["repeats"][q, :len(used)]) if ctx["unit_n"][p] == n]
         cands = np.unique(np.concatenate([cands, np.array(echoes, int)]))
         cands = cands[ctx["fits"][q, cands]]
         w = self.params["repeat_window"]
@@ -220,21 +273,24 @@ class FeatureMatching(Method):
         ctx = self.prepare(request)
         bars = request.bars
         pins = request.pinned_bars()
-        kept = self.search(ctx, len(bars), pins)
+        kept = self.search(ctx, len(ctx["units"]), ctx["pins"])
         ranked = sorted(kept, key=lambda s: (self.rerank_error(ctx, s[1]), s[0]))
         cost, seq = ranked[0]
         lib = request.library
         C = library_connect(lib)
-        placements = [lib.segment_placement(m, *bars[q], pinned=q in pins,
-                                            cost={"progression": float(self.step_costs(ctx, q, seq[:q], np.array([m]))[0]),
-                                                  "connect": float(C[seq[q - 1], m]) if q else 0.0})
-                      for q, m in enumerate(seq)]
+        segments = np.concatenate([ctx["unit_start"][r] + np.arange(k) for (_, k), r in zip(ctx["units"], seq)])
+        progression = {a: float(self.step_costs(ctx, u, seq[:u], np.array([r]))[0])
+                       for u, ((a, _), r) in enumerate(zip(ctx["units"], seq))}
+        placements = [lib.segment_placement(int(m), *bars[q], pinned=q in pins,
+                                            cost={"progression": progression.get(q, 0.0),
+                                                  "connect": float(C[segments[q - 1], m]) if q else 0.0})
+                      for q, m in enumerate(segments)]
         return self.plan(placements, self.progression_cost(ctx, seq), bar_based=True)
 
     def step(self, request: Request, previous: Placement | None, start: float, end: float) -> Placement:
         """Live: the successor of ``previous`` whose motion features best follow this bar's music by the
         library's regressions (progression needs the whole song)."""
-        ctx = self.prepare(request)
+        ctx = FeatureMatching(**{**self.params, "unit_bars": 1}).prepare(request)  # live: one bar at a time
         lib = request.library
         bars = request.bars
         q = int(np.argmin(np.abs(bars[:, 0] - start)))
