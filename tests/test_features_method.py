@@ -142,3 +142,16 @@ def test_a_song_that_repeats_itself_gets_repeated_moves(demo_library, tmp_path, 
         print(f"\nsecond-half bars reusing the first half's move: features {reuse['features']:.2f}, "
               f"authoring {reuse['authoring']:.2f}")
     assert reuse["features"] >= 0.5
+
+
+def test_a_library_without_music_is_ranked_by_progression_alone_and_says_so(demo_song_path, tmp_path, caplog):
+    from core.project import Project
+    from resources.demo import demo_library_folder
+    for bvh in sorted(demo_library_folder().glob("*.bvh"))[:3]:
+        (tmp_path / bvh.name).write_bytes(bvh.read_bytes())
+        (tmp_path / bvh.with_suffix(".json").name).write_text('{"bpm": 110}')
+    p = Project(song_path=str(demo_song_path), library_path=str(tmp_path), method="features")
+    with caplog.at_level("WARNING", logger="choreo"):
+        plan = p.generate()
+    assert "no correlations: ranking by progression alone" in caplog.text
+    assert len(plan.placements) == p.song.n_bars
