@@ -93,14 +93,15 @@ def resample(motion: Motion, times: np.ndarray) -> Motion:
     """
     n = motion.n_frames
     rotations, translations = motion.rotations, motion.translations
-    if n >= 2:
+    times = np.asarray(times, float)
+    if n >= 2 and times.size and times.max() * motion.fps > n - 1:
         q1, q2 = rotations[-2], rotations[-1]
         step = Rotation.from_quat(q1.reshape(-1, 4)).inv() * Rotation.from_quat(q2.reshape(-1, 4))
         beyond = (Rotation.from_quat(q2.reshape(-1, 4)) * step).as_quat().reshape(q2.shape)
         rotations = np.concatenate([rotations, beyond[None]])
         translations = np.concatenate([translations, (2 * translations[-1] - translations[-2])[None]])
     last = len(rotations) - 1
-    f = np.clip(np.asarray(times, float) * motion.fps, 0, last)
+    f = np.clip(times * motion.fps, 0, last)
     i0 = np.minimum(np.floor(f).astype(int), max(last - 1, 0))
     i1 = np.minimum(i0 + 1, last)
     a = (f - i0)[:, None, None]
