@@ -45,6 +45,9 @@ class Inspector(QWidget):
         self.meter.editingFinished.connect(lambda: self.gridChanged.emit({"beats_per_bar": self.meter.value()}))
         self.earlier, self.later = QPushButton("\N{LEFTWARDS ARROW} downbeat"), QPushButton("downbeat \N{RIGHTWARDS ARROW}")
         self.half, self.double = QPushButton("tempo \N{DIVISION SIGN}2"), QPushButton("tempo \N{MULTIPLICATION SIGN}2")
+        # a tracker that locked on a 2:3 or 3:2 relation of the real tempo (e.g. 113 for 170 bpm)
+        self.two_thirds = QPushButton("\N{MULTIPLICATION SIGN}2/3")
+        self.three_halves = QPushButton("\N{MULTIPLICATION SIGN}3/2")
         self.slower, self.faster = QPushButton("-1 %"), QPushButton("+1 %")
         self.beta = QDoubleSpinBox()
         self.beta.setRange(0.0, 1.0)
@@ -60,7 +63,7 @@ class Inspector(QWidget):
         row1, row2 = QHBoxLayout(), QHBoxLayout()
         for b in (self.earlier, self.later):
             row1.addWidget(b)
-        for b in (self.half, self.slower, self.faster, self.double):
+        for b in (self.half, self.two_thirds, self.slower, self.faster, self.three_halves, self.double):
             row2.addWidget(b)
         form.addRow("First downbeat:", row1)
         form.addRow("Tempo:", row2)

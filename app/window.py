@@ -161,6 +161,8 @@ class MainWindow(QMainWindow):
         self.inspector.later.clicked.connect(lambda: self.shift_downbeat(1))
         self.inspector.half.clicked.connect(lambda: self.scale_tempo(0.5))
         self.inspector.double.clicked.connect(lambda: self.scale_tempo(2.0))
+        self.inspector.two_thirds.clicked.connect(lambda: self.scale_tempo(2.0 / 3.0))
+        self.inspector.three_halves.clicked.connect(lambda: self.scale_tempo(1.5))
         self.inspector.slower.clicked.connect(lambda: self.scale_tempo(0.99))
         self.inspector.faster.clicked.connect(lambda: self.scale_tempo(1.01))
         self.undo.cleanChanged.connect(lambda _: self.update_title())

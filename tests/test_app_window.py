@@ -130,6 +130,22 @@ def test_grid_correction_updates_bars_and_refills(window, qtbot):
     qtbot.waitUntil(lambda: not window.busy and len(window.project.plan.placements) == bars, timeout=30000)
 
 
+def test_the_three_halves_button_repairs_a_two_to_three_tempo_error(window, qtbot):
+    w = window
+    tempo = w.project.song.grid.tempo
+    qtbot.mouseClick(w.inspector.three_halves, Qt.LeftButton)
+    qtbot.waitUntil(lambda: not w.busy and len(w.project.plan.placements) == w.project.song.n_bars, timeout=30000)
+    assert w.project.tempo_factor == pytest.approx(1.5)
+    assert w.project.song.grid.tempo == pytest.approx(1.5 * tempo, rel=0.01)
+    qtbot.mouseClick(w.inspector.two_thirds, Qt.LeftButton)
+    qtbot.waitUntil(lambda: not w.busy, timeout=30000)
+    assert w.project.tempo_factor == pytest.approx(1.0)
+    w.undo.undo()
+    w.undo.undo()
+    qtbot.waitUntil(lambda: not w.busy, timeout=30000)
+    assert w.undo.isClean()
+
+
 def test_playback_without_audio_runs_on_the_wall_clock(window, qtbot):
     window.play_pause()
     qtbot.wait(400)
