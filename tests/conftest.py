@@ -9,6 +9,9 @@ import pytest
 
 # every test run gets its own cache, so nothing leaks in from earlier runs
 os.environ.setdefault("CHOREO_CACHE", tempfile.mkdtemp(prefix="choreo-test-cache-"))
+# most tests are about other things than the tracker; the learned one runs in its own tests
+os.environ.setdefault("CHOREO_BEAT_TRACKER", "librosa")
+
 
 def pytest_configure(config):
     """Qt windows need an X server for OpenGL (llvmpipe); start a private Xvfb when there is no display."""

@@ -11,11 +11,13 @@ import numpy as np
 from .. import cache
 from ..errors import AudioError
 from .audio import SAMPLE_RATE, load_audio
+from .beats import resolve_tracker, track_librosa, track_madmom
 from .climax import bar_means, climax_curve, roughness
 from .grid import BarGrid, make_grid, nearest_beat, strongest_phase
+from .meter import MeterEstimate, detect_meter, rhythm_profiles
 
 HOP = 512
-ANALYSIS_VERSION = b"song-analysis-5"
+ANALYSIS_VERSION = b"song-analysis-6"
 SILENCE_RMS = 1e-4
 # below this, the onset envelope hardly repeats at the beat period: the grid is a guess
 # (white noise scores about 0.05, a click track 0.7, the demo and style songs about 0.9)
@@ -29,7 +31,10 @@ class SongFeatures:
 
     frame_times [F] s, rms [F], climax [F] (A'_s), beats [N] s, beat_accent [N]
     (rise of low-frequency energy, < 200 Hz, within two frames of each beat), duration s,
-    beat_periodicity: the onset envelope's normalised autocorrelation at the beat period.
+    beat_periodicity: the onset envelope's normalised autocorrelation at the beat period,
+    tracker: which beat tracker made the beats, meter / meter_confidence: the detected
+    beats per bar (3 or 4) and its confidence in [0, 1).
+    With the madmom tracker, beat_accent is its downbeat probability at each beat.
     """
 
     frame_times: np.ndarray
@@ -39,6 +44,9 @@ class SongFeatures:
     beat_accent: np.ndarray
     duration: float
     beat_periodicity: float = 0.0
+    tracker: str = "librosa"
+    meter: int = 4
+    meter_confidence: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -60,19 +68,27 @@ class SongAnalysis:
         return bar_analysis(self.path, self.features, grid)
 
 
-def song_features(y: np.ndarray, sr: int, bpm_hint: float | None = None) -> SongFeatures:
-    """Frame features and beats of samples ``y`` [n] at ``sr`` Hz."""
+def song_features(y: np.ndarray, sr: int, bpm_hint: float | None = None,
+                  tracker: str | None = None) -> SongFeatures:
+    """Frame features, beats and meter of samples ``y`` [n] at ``sr`` Hz.
+
+    tracker : "madmom", "librosa" or "auto" (see ``core.music.beats.resolve_tracker``)
+    """
     import librosa
+    tracker = resolve_tracker(tracker)
     S = np.abs(librosa.stft(y, n_fft=2048, hop_length=HOP))
     rms = librosa.feature.rms(S=S, frame_length=2048)[0]
     frame_times = librosa.frames_to_time(np.arange(len(rms)), sr=sr, hop_length=HOP)
     duration = len(y) / sr
     if rms.max() < SILENCE_RMS:
-        return SongFeatures(frame_times, rms, np.zeros_like(rms), np.array([]), np.array([]), duration, 0.0)
-    mel = librosa.feature.melspectrogram(S=S ** 2, sr=sr, n_mels=64)
+        return SongFeatures(frame_times, rms, np.zeros_like(rms), np.array([]), np.array([]), duration, 0.0,
+                            tracker)
+    # librosa's default onset envelope (128 mel bands), which tracks real songs better than 64 bands
+    mel = librosa.feature.melspectrogram(S=S ** 2, sr=sr, n_mels=128)
     log_mel = librosa.power_to_db(mel)
     flux = librosa.onset.onset_strength(S=log_mel, sr=sr)
-    low_bands = librosa.mel_frequencies(n_mels=64, fmax=sr / 2) < 200.0
+    mel_freqs = librosa.mel_frequencies(n_mels=128, fmax=sr / 2)
+    low_bands = mel_freqs < 200.0
     low_energy = np.sqrt(mel[low_bands].sum(axis=0))
     # linear, not log, energy rise: a loud kick must outweigh a soft one
     low_onset = np.maximum(np.diff(low_energy, prepend=low_energy[0]), 0)
@@ -80,16 +96,30 @@ def song_features(y: np.ndarray, sr: int, bpm_hint: float | None = None) -> Song
     rough = roughness(S[1:], freqs[1:])
     n = min(len(rms), len(flux))
     climax = climax_curve(rms[:n], rough[:n], flux[:n], sr / HOP)
-    _, beat_frames = librosa.beat.beat_track(onset_envelope=flux, sr=sr, hop_length=HOP,
-                                             start_bpm=bpm_hint or 120.0)
-    beat_frames = np.asarray(beat_frames, dtype=int)
-    beats = librosa.frames_to_time(beat_frames, sr=sr, hop_length=HOP)
-    beats = extend_beats(beats, frame_times[:n], rms[:n])
-    window = np.clip(librosa.time_to_frames(beats, sr=sr, hop_length=HOP)[:, None] + np.arange(-2, 3),
-                     0, len(low_onset) - 1)
+    if tracker == "madmom":
+        track = track_madmom(y, sr, bpm_hint)
+    else:
+        track = track_librosa(flux, sr, HOP, bpm_hint)
+    beat_frames = librosa.time_to_frames(track.beats, sr=sr, hop_length=HOP)
+    beats = extend_beats(track.beats, frame_times[:n], rms[:n])
+    all_frames = np.clip(librosa.time_to_frames(beats, sr=sr, hop_length=HOP), 0, n - 1)
+    window = np.clip(all_frames[:, None] + np.arange(-2, 3), 0, len(low_onset) - 1)
     accent = low_onset[window].max(axis=1)
+    if track.downbeat_activation is not None:
+        # the learned downbeat probability where the tracker has it; extended beats keep the bass accent
+        # scaled to it, so the phase is decided by the learned tracker wherever it ran
+        head = int(np.searchsorted(beats, track.beats[0] - 1e-6)) if len(track.beats) else 0
+        scale = track.downbeat_activation.max() / max(accent.max(), 1e-12)
+        accent = accent * scale
+        accent[head:head + len(track.beats)] = track.downbeat_activation
+    band_onsets = np.stack([np.maximum(np.diff(log_mel[band], axis=1, prepend=log_mel[band][:, :1]), 0).mean(axis=0)
+                            for band in (low_bands, (mel_freqs >= 200) & (mel_freqs < 2000), mel_freqs >= 2000)])
+    if len(all_frames) > 2:
+        meter = detect_meter(rhythm_profiles(band_onsets, all_frames), accent, track.meter)
+    else:
+        meter = MeterEstimate(track.meter or 4, 0.0, {})
     return SongFeatures(frame_times[:n], rms[:n], climax, beats, accent, duration,
-                        beat_periodicity(flux, beat_frames))
+                        beat_periodicity(flux, beat_frames), track.tracker, meter.beats_per_bar, meter.confidence)
 
 
 def beat_periodicity(envelope: np.ndarray, beat_frames: np.ndarray) -> float:
@@ -141,34 +171,38 @@ def bar_analysis(path: str, features: SongFeatures, grid: BarGrid) -> SongAnalys
                         bar_means(features.rms, features.frame_times, bars))
 
 
-def analyze_song(path: str | os.PathLike, beats_per_bar: int = 4, first_downbeat: float | None = None,
-                 bpm: float | None = None, use_cache: bool = True) -> SongAnalysis:
+def analyze_song(path: str | os.PathLike, beats_per_bar: int | None = None, first_downbeat: float | None = None,
+                 bpm: float | None = None, use_cache: bool = True, tracker: str | None = None) -> SongAnalysis:
     """Analyse a song file.
 
     Parameters
     ----------
-    beats_per_bar : the meter, 4 by default (3 for a waltz)
+    beats_per_bar : the meter; None takes the detected one (3 or 4)
     first_downbeat : seconds; the beat nearest it starts bar 0. None estimates it:
         of the ``beats_per_bar`` beat phases, the one whose beats carry the most
         low-frequency (< 200 Hz) onset energy.
     bpm : a tempo hint for the beat tracker (to settle a tempo octave)
+    tracker : the beat tracker, see ``core.music.beats.resolve_tracker``
 
     Raises AudioError for unreadable files, silence, or too few beats for one bar.
     """
     path = Path(path)
     if not path.is_file():
         raise AudioError(f"{path}: no such file")
-    key = cache.content_key(path, ANALYSIS_VERSION, repr(bpm).encode())
+    tracker = resolve_tracker(tracker)
+    key = cache.content_key(path, ANALYSIS_VERSION, repr(bpm).encode(), tracker.encode())
     stored = cache.load_arrays("songs", key) if use_cache else None
     if stored is not None:
-        scalars = {k: float(stored.pop(k)) for k in ("duration", "beat_periodicity")}
-        features = SongFeatures(**stored, **scalars)
+        scalars = {k: float(stored.pop(k)) for k in ("duration", "beat_periodicity", "meter_confidence")}
+        labels = {"tracker": str(stored.pop("tracker")), "meter": int(stored.pop("meter"))}
+        features = SongFeatures(**stored, **scalars, **labels)
     else:
-        features = song_features(load_audio(path), SAMPLE_RATE, bpm)
+        features = song_features(load_audio(path), SAMPLE_RATE, bpm, tracker)
         if use_cache:
             cache.save_arrays("songs", key, {k: np.asarray(v) for k, v in features.__dict__.items()})
     if features.rms.max(initial=0) < SILENCE_RMS:
         raise AudioError(f"{path}: the song is silent, there are no beats to dance to")
+    beats_per_bar = beats_per_bar or features.meter
     if len(features.beats) < beats_per_bar + 1:
         raise AudioError(f"{path}: found {len(features.beats)} beats, not enough for one bar of {beats_per_bar}")
     if features.beat_periodicity < MIN_BEAT_PERIODICITY:
