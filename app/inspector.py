@@ -33,7 +33,7 @@ class Inspector(QWidget):
         self.tags.setToolTip("Search and generate only with dances that carry this tag in their JSON")
         self.tags.activated.connect(lambda i: self.tagsChanged.emit(self.tags.itemData(i) or {}))
         self.fields = {k: QLabel("-") for k in ("bar", "segment", "dance", "connect", "music", "stretch",
-                                                "tempo", "meter", "bars")}
+                                                "tempo", "meter", "beats", "bars")}
         form = QFormLayout()
         form.addRow("Method:", self.method)
         form.addRow("Dances:", self.tags)
@@ -41,8 +41,9 @@ class Inspector(QWidget):
             form.addRow(k.capitalize() + ":", label)
         self.meter = QSpinBox()
         self.meter.setRange(2, 12)
-        self.meter.setToolTip("Beats per bar")
-        self.meter.editingFinished.connect(lambda: self.gridChanged.emit({"beats_per_bar": self.meter.value()}))
+        self.meter.setToolTip("Beats per bar (the detected meter unless you set one)")
+        self._meter_shown = None
+        self.meter.editingFinished.connect(self._commit_meter)
         self.earlier, self.later = QPushButton("\N{LEFTWARDS ARROW} downbeat"), QPushButton("downbeat \N{RIGHTWARDS ARROW}")
         self.half, self.double = QPushButton("tempo \N{DIVISION SIGN}2"), QPushButton("tempo \N{MULTIPLICATION SIGN}2")
         # a tracker that locked on a 2:3 or 3:2 relation of the real tempo (e.g. 113 for 170 bpm)
@@ -77,12 +78,19 @@ class Inspector(QWidget):
         lay.addWidget(self.quality)
         lay.addStretch(1)
 
+    def _commit_meter(self) -> None:
+        # Return or a focus change on an unchanged box is not an edit
+        if self.meter.value() != self._meter_shown:
+            self._meter_shown = self.meter.value()
+            self.gridChanged.emit({"beats_per_bar": self.meter.value()})
+
     def show_values(self, values: dict) -> None:
         for k, v in values.items():
             if k in self.fields:
                 self.fields[k].setText(v if isinstance(v, str) else f"{v:.4g}")
 
     def show_parameters(self, beats_per_bar: int, beta: float, rho: float, method: str) -> None:
+        self._meter_shown = beats_per_bar
         self.meter.setValue(beats_per_bar)
         self.beta.setValue(beta)
         self.beta.setEnabled(method == "authoring")

@@ -12,6 +12,7 @@ from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QM
 
 from core.cache import cache_dir
 from core.errors import ChoreoError
+from core.music.beats import TRACKER_NAMES
 from core.motion.kinematics import joint_positions, resample
 from core.project import (UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
                           set_tags, toggle_like)
@@ -139,12 +140,20 @@ class MainWindow(QMainWindow):
         self._action(p, "&Next bar", lambda: self.step_bar(1), "Right")
         self._action(p, "P&revious bar", lambda: self.step_bar(-1), "Left")
         self._action(p, "Reset &camera", self.viewport.reset_camera, "Home")
+        h = bar.addMenu("&Help")
+        self._action(h, "&About Choreo Studio", self.show_about)
         tb = QToolBar("Transport", self)
         tb.setObjectName("Transport")
         for act in (self.play_action, self.loop_action, self.search_action, self.generate_action):
             tb.addAction(act)
         self.addToolBar(tb)
         self._refresh_recent()
+
+    def show_about(self) -> None:
+        from core.about import about_text
+        box = QMessageBox(QMessageBox.Information, "About Choreo Studio", about_text(), QMessageBox.Ok, self)
+        box.setObjectName("about")
+        box.open()
 
     def _connect(self) -> None:
         self.timeline.barClicked.connect(self.select_bar)
@@ -219,7 +228,7 @@ class MainWindow(QMainWindow):
         song = self.project.song
         self.timeline.set_song(song.features.duration, song.features.frame_times, song.features.rms,
                                song.grid.beats, song.grid.bars)
-        self.inspector.show_parameters(self.project.beats_per_bar, self.project.parameters_of("authoring")["beta"],
+        self.inspector.show_parameters(song.grid.beats_per_bar, self.project.parameters_of("authoring")["beta"],
                                        self.project.rho, self.project.method)
         lib = self.project.library
         self.inspector.show_tags(sorted({(k, v) for d in lib.dances for k, v in d.tags.items()}), self.project.tags)
@@ -269,8 +278,11 @@ class MainWindow(QMainWindow):
 
     def show_inspector(self) -> None:
         song = self.project.song
-        values = {"tempo": f"{song.grid.tempo:.1f} bpm", "meter": f"{song.grid.beats_per_bar} beats per bar",
-                  "bars": str(song.n_bars)}
+        f = song.features
+        detected = f"detected {f.meter}, confidence {f.meter_confidence:.2f}"
+        values = {"tempo": f"{song.grid.tempo:.1f} bpm",
+                  "meter": f"{song.grid.beats_per_bar} beats per bar ({detected})",
+                  "beats": TRACKER_NAMES.get(f.tracker, f.tracker), "bars": str(song.n_bars)}
         q = self.selected_bar
         p = self.project.bar_placement(q) if q is not None and q < song.n_bars else None
         if p is not None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -100,12 +101,16 @@ def _song(args):
 def cmd_analyze(args) -> None:
     song = _song(args)
     g = song.grid
-    data = {"song": str(args.song), "duration": song.features.duration, "tempo": g.tempo,
-            "beats_per_bar": g.beats_per_bar, "beats": g.beats.tolist(), "first_downbeat": float(g.beats[g.first_downbeat]),
+    f = song.features
+    data = {"song": str(args.song), "duration": f.duration, "tempo": g.tempo, "tracker": f.tracker,
+            "beats_per_bar": g.beats_per_bar, "detected_meter": {"beats_per_bar": f.meter,
+                                                                 "confidence": f.meter_confidence},
+            "beats": g.beats.tolist(), "first_downbeat": float(g.beats[g.first_downbeat]),
             "bars": [{"index": k, "start": float(a), "end": float(b), "climax": float(c), "rms": float(r)}
                      for k, ((a, b), c, r) in enumerate(zip(g.bars, song.bar_climax, song.bar_rms))]}
-    text = [f"{args.song}: {song.features.duration:.2f} s, {g.tempo:.1f} bpm, {g.beats_per_bar}/4, "
-            f"{len(g.beats)} beats, {g.n_bars} bars"]
+    text = [f"{args.song}: {f.duration:.2f} s, {g.tempo:.1f} bpm, {g.beats_per_bar} beats per bar "
+            f"(detected {f.meter}, confidence {f.meter_confidence:.2f}), {len(g.beats)} beats, {g.n_bars} bars, "
+            f"beats by {f.tracker}"]
     text += [f"  bar {b['index']:3d}  {b['start']:7.2f}-{b['end']:7.2f} s  climax {b['climax']:.3f}" for b in data["bars"]]
     if args.novelty:
         from .music.features import frame_rate, normaliser, song_frame_features
@@ -293,6 +298,12 @@ def ranged(kind: type, lo: float | None = None, hi: float | None = None):
     return parse
 
 
+def tracker_arg(parser: argparse.ArgumentParser) -> None:
+    from .music.beats import TRACKERS
+    parser.add_argument("--tracker", choices=TRACKERS,
+                        help="beat tracker (default: $CHOREO_BEAT_TRACKER, else auto: madmom when installed)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .methods import DEFAULT_METHOD, METHODS
     from .search import DEFAULT_COUNT, DEFAULT_RHO, MAX_COUNT, MIN_COUNT
@@ -305,7 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True)
     b.add_argument("--bpm", type=ranged(float, *checks.BPM), help="tempo for dances without music or JSON bpm")
     b.add_argument("--mirror", action="store_true", help="add a left-right mirrored copy of every dance")
-    b.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR), default=4)
+    b.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR),
+                   help="meter of dances whose JSON gives none (default: detected from their music)")
+    tracker_arg(b)
     b.set_defaults(fn=cmd_library_build)
     i = lib.add_parser("info", help="dances, skeleton and segments of a library")
     i.add_argument("lib")
@@ -317,8 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     def song_args(q):
         q.add_argument("song")
-        q.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR), default=4)
+        q.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR),
+                       help="the meter (default: detected, 3 or 4)")
         q.add_argument("--bpm", type=ranged(float, *checks.BPM), help="tempo hint for the beat tracker")
+        tracker_arg(q)
 
     a = sub.add_parser("analyze", help="tempo, beats, bars and per-bar climax of a song")
     song_args(a)
@@ -363,7 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", help="beat, seam and foot-skating metrics of a dance")
     e.add_argument("dance")
     e.add_argument("--audio", required=True)
-    e.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR), default=4)
+    e.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR),
+                   help="the meter (default: detected, 3 or 4)")
+    tracker_arg(e)
     e.add_argument("--plan", help="the plan JSON of the dance, to measure its seams")
     e.add_argument("--json", action="store_true")
     e.set_defaults(fn=cmd_evaluate)
@@ -386,6 +403,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(format="choreo: %(message)s", level=logging.INFO, stream=sys.stderr)
+    # --tracker reaches every analysis of this run, the library import's included
+    saved_tracker = os.environ.get("CHOREO_BEAT_TRACKER")
+    if getattr(args, "tracker", None):
+        os.environ["CHOREO_BEAT_TRACKER"] = args.tracker
     try:
         args.fn(args)
     except ChoreoError as exc:
@@ -394,6 +415,11 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"choreo: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 1
+    finally:
+        if saved_tracker is None:
+            os.environ.pop("CHOREO_BEAT_TRACKER", None)
+        else:
+            os.environ["CHOREO_BEAT_TRACKER"] = saved_tracker
     return 0
 
 

@@ -31,6 +31,7 @@ from .motion.kinematics import drop_static_root, joint_positions, resample
 from .motion.roles import find_roles, mirror_pairs
 from .motion.skeleton import Motion, Skeleton
 from .music.analysis import analyze_song
+from .music.beats import resolve_tracker
 from .motion.perceptual import motion_features
 from .music.audio import SAMPLE_RATE, load_audio
 from .music.features import N_FEATURES, TZ_NAMES, beat_windows, song_frame_features, tzanetakis_features
@@ -289,16 +290,20 @@ def mirror_motion(motion: Motion) -> Motion:
 
 
 def _dance_grid(name: str, motion: Motion, audio: Path | None, meta: dict, bpm: float | None,
-                beats_per_bar: int) -> tuple[BarGrid, np.ndarray | None, np.ndarray | None]:
-    """The dance's bar grid in motion time, with per-bar climax and RMS when it has music."""
+                beats_per_bar: int | None) -> tuple[BarGrid, np.ndarray | None, np.ndarray | None]:
+    """The dance's bar grid in motion time, with per-bar climax and RMS when it has music.
+
+    The meter: the JSON's, else ``beats_per_bar``, else the one detected in the music (4 without music).
+    """
     bpb = meta.get("beats_per_bar", beats_per_bar)
     offset = meta.get("audio_offset", 0.0)
     first = meta.get("first_downbeat")
     tempo = meta.get("bpm", bpm)
     if audio is not None:
         song = analyze_song(audio, bpb, None if first is None else float(first) + offset, tempo)
-        grid = make_grid(song.grid.beats - offset, bpb, song.grid.first_downbeat)
+        grid = make_grid(song.grid.beats - offset, song.grid.beats_per_bar, song.grid.first_downbeat)
         return grid, song.bar_climax, song.bar_rms
+    bpb = bpb or 4
     if tempo is None:
         pos = joint_positions(motion)
         tempo = estimate_motion_tempo(pos, motion.fps, motion.skeleton.scale())
@@ -370,8 +375,12 @@ def _dance_features(dance: Dance, segs: list[Segment], roles: dict[str, int], ba
 
 
 def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: bool = False,
-                  beats_per_bar: int = 4, progress: Progress | None = None, use_cache: bool = True) -> Library:
-    """Import every ``*.bvh`` of ``folder`` (see the module docstring for the format)."""
+                  beats_per_bar: int | None = None, progress: Progress | None = None,
+                  use_cache: bool = True) -> Library:
+    """Import every ``*.bvh`` of ``folder`` (see the module docstring for the format).
+
+    beats_per_bar : the meter of dances whose JSON gives none; None detects it from their music
+    """
     folder = Path(folder)
     if not folder.is_dir():
         raise LibraryError(f"{folder}: not a folder")
@@ -380,7 +389,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         raise LibraryError(f"{folder}: holds no .bvh files")
     report = progress or (lambda f, m: None)
     sidecars = [_sidecar(f) for f in files]
-    key_parts = [LIBRARY_VERSION, json.dumps([bpm, mirror, beats_per_bar]).encode()]
+    key_parts = [LIBRARY_VERSION, json.dumps([bpm, mirror, beats_per_bar, resolve_tracker()]).encode()]
     for f, (audio, _) in zip(files, sidecars):
         key_parts += [f.name.encode(), f] + ([audio] if audio else []) + \
                      ([f.with_suffix(".json")] if f.with_suffix(".json").is_file() else [])
@@ -550,6 +559,6 @@ def _rebuild(path: Path, meta: dict, progress: Progress | None) -> Library:
                                   "beats_per_bar": (meta.get("dances") or [{}])[0].get("beats_per_bar", 4)}
     log.warning("%s: library format %s is older than %s; rebuilding it from %s", path, found, want, source)
     lib = build_library(source, bpm=build.get("bpm"), mirror=bool(build.get("mirror")),
-                        beats_per_bar=int(build.get("beats_per_bar") or 4), progress=progress)
+                        beats_per_bar=build.get("beats_per_bar"), progress=progress)
     save_library(path, lib)
     return lib

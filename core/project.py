@@ -54,7 +54,7 @@ class ProjectError(ChoreoError):
 class Project:
     song_path: str
     library_path: str | None = None
-    beats_per_bar: int = 4
+    beats_per_bar: int | None = None  # None: the meter detected from the song
     first_downbeat: float | None = None
     tempo_factor: float = 1.0
     bpm: float | None = None
@@ -321,7 +321,8 @@ def _read_grid(project: Project, data: dict, version: int) -> None:
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise FieldError("must be an object")
-    project.beats_per_bar = checks.integer(grid.get("beats_per_bar", 4), "beats_per_bar", *checks.BEATS_PER_BAR)
+    if grid.get("beats_per_bar") is not None:
+        project.beats_per_bar = checks.integer(grid["beats_per_bar"], "beats_per_bar", *checks.BEATS_PER_BAR)
     if grid.get("first_downbeat") is not None:
         project.first_downbeat = checks.number(grid["first_downbeat"], "first_downbeat", 0.0)
     project.tempo_factor = checks.number(grid.get("tempo_factor", 1.0), "tempo_factor", *checks.TEMPO_FACTOR)

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One-command set-up on Debian/Ubuntu: system packages, a virtual environment
-# in .venv, the project with its test extras. Then, unless --no-run is given,
+# in .venv, the project with its test and optional extras. Then, unless --no-run is given,
 # it opens the studio on the built-in demo (without a display: makes the demo dance).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,6 +28,9 @@ stamp=.venv/.choreo-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -e '.[test]'
+  # the optional extras (the learned beat tracker); without them the studio falls back to librosa
+  .venv/bin/python -m pip install -q -e '.[test,all]' ||
+    echo "setup: the optional extras did not install; beat tracking falls back to librosa" >&2
   touch "$stamp"
 fi
 

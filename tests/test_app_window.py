@@ -8,6 +8,7 @@ from PySide6.QtCore import Qt
 from app.main import make_project
 from app.window import MainWindow
 from core.motion.bvh import read_bvh
+from core.music.beats import TRACKER_NAMES, load_madmom
 from core.render.renderer import CLEAR_COLOR
 
 
@@ -170,3 +171,30 @@ def test_video_export_from_the_studio(window, qtbot, tmp_path):
     window.project._dance = (motion.frames(0, 30), window.project._dance[1])
     window.export_video(str(out), size=(160, 120))
     qtbot.waitUntil(out.exists, timeout=60000)
+
+
+def test_the_inspector_shows_the_tracker_and_the_detected_meter(window):
+    f = window.project.song.features
+    assert window.inspector.fields["beats"].text() == TRACKER_NAMES[f.tracker]
+    assert f"detected {f.meter}, confidence {f.meter_confidence:.2f}" in window.inspector.fields["meter"].text()
+    assert window.inspector.meter.value() == window.project.song.grid.beats_per_bar
+
+
+def test_return_in_an_unchanged_meter_box_is_not_an_edit(window, qtbot):
+    box = window.inspector.meter
+    box.setFocus()
+    qtbot.keyClick(box, Qt.Key_Return)
+    box.clearFocus()
+    assert window.undo.count() == 0 and window.project.beats_per_bar is None
+
+
+def test_the_about_box_names_the_beat_tracker_licence(window, qtbot):
+    from PySide6.QtWidgets import QMessageBox
+    help_menu = next(a.menu() for a in window.menuBar().actions() if a.text() == "&Help")
+    next(a for a in help_menu.actions() if "About" in a.text()).trigger()
+    box = window.findChild(QMessageBox, "about")
+    qtbot.waitUntil(box.isVisible)
+    assert "librosa" in box.text()
+    if load_madmom() is not None:
+        assert "CC BY-NC-SA" in box.text()
+    box.accept()

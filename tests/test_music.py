@@ -1,4 +1,5 @@
 """Song decoding, beat grid and climax: known answers from click tracks."""
+import mir_eval
 import numpy as np
 import pytest
 import soundfile as sf
@@ -35,6 +36,22 @@ def test_waltz_meter_makes_three_beat_bars(write_click):
     assert np.allclose(np.diff(song.grid.bars, axis=1), 1.5, atol=0.06)
     first = song.grid.bars[0, 0]
     assert (first / 1.5) % 1 == pytest.approx(0, abs=0.04) or (first / 1.5) % 1 == pytest.approx(1, abs=0.04)
+
+
+@pytest.mark.parametrize("bpm,meter", [(70, 4), (70, 3), (100, 3), (140, 4), (180, 3), (180, 4)])
+def test_click_tracks_from_70_to_180_bpm_get_their_beats_meter_and_downbeat(write_click, bpm, meter):
+    seconds = 8 * meter * 60 / bpm + 0.5  # eight bars
+    song = analyze_song(write_click(bpm=bpm, seconds=seconds, beats_per_bar=meter))
+    clicks = np.arange(0, seconds - 0.2, 60 / bpm)
+    assert song.grid.beats_per_bar == meter == song.features.meter
+    assert mir_eval.beat.f_measure(clicks, song.grid.beats) > 0.95  # within +-70 ms
+    # the accented clicks start the bars
+    assert np.mean(np.abs(song.grid.bars[:, 0, None] - clicks[None, ::meter]).min(axis=1) < 0.07) > 0.85
+
+
+def test_a_given_meter_overrides_the_detected_one(write_click):
+    song = analyze_song(write_click(bpm=120.0, seconds=12.0, beats_per_bar=3), beats_per_bar=4)
+    assert song.grid.beats_per_bar == 4 and song.features.meter == 3
 
 
 def test_first_downbeat_override_picks_the_nearest_beat(write_click):
@@ -118,6 +135,8 @@ def test_reopening_a_song_reads_the_cached_analysis(write_click, monkeypatch):
     again = analyze_song(path)
     assert np.array_equal(again.grid.beats, first.grid.beats)
     assert np.allclose(again.bar_climax, first.bar_climax)
+    assert (again.features.tracker, again.features.meter, again.features.meter_confidence) == \
+        (first.features.tracker, first.features.meter, first.features.meter_confidence)
 
 
 def test_roughness_counts_spectral_peaks_not_bins():

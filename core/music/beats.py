@@ -24,6 +24,7 @@ from ..errors import AudioError
 from .tempo import tempo_candidates
 
 TRACKERS = ("auto", "madmom", "librosa")
+TRACKER_NAMES = {"madmom": "madmom RNN + DBN (learned)", "librosa": "librosa beat_track with tempo check"}
 MADMOM_RATE = 44100
 MADMOM_FPS = 100
 MADMOM_LICENCE = ("madmom (BSD licence) with its models under CC BY-NC-SA 4.0: "
