@@ -27,6 +27,16 @@ def test_analyze_prints_tempo_beats_and_bars_as_json(write_click):
     assert len(out["bars"]) >= 4 and {"index", "start", "end", "climax", "rms"} <= set(out["bars"][0])
 
 
+def test_analyze_detects_a_waltz_and_says_which_tracker_found_the_beats(write_click):
+    path = write_click(bpm=90.0, seconds=20.0, beats_per_bar=3)
+    out = json.loads(choreo("analyze", path, "--tracker", "librosa", "--json").stdout)
+    assert out["tracker"] == "librosa"
+    assert out["beats_per_bar"] == 3 and out["detected_meter"]["beats_per_bar"] == 3
+    assert 0.5 < out["detected_meter"]["confidence"] <= 1.0
+    forced = json.loads(choreo("analyze", path, "--beats-per-bar", "4", "--json").stdout)
+    assert forced["beats_per_bar"] == 4 and forced["detected_meter"]["beats_per_bar"] == 3
+
+
 def test_generate_with_pins_writes_bvh_and_plan(demo_song_path, demo_lib_file, tmp_path):
     info = json.loads(choreo("library", "info", demo_lib_file, "--json").stdout)
     seg = info["segments"][10]["id"]
