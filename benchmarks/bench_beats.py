@@ -1,6 +1,6 @@
 """Beat grid accuracy per song and tracker: F-measure, CMLt, tempo, meter, downbeats, time per minute.
 
-    python benchmarks/bench_beats.py [--folder DIR] [--quick]
+    python benchmarks/bench_beats.py [--folder DIR [--only-folder]] [--quick]
 
 Songs: the rendered set of ``resources/rhythm.py`` (every style, 70-180 bpm,
 3/4 and 4/4, loose timing), and with ``--folder`` every audio file of DIR that
@@ -86,8 +86,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--folder", type=Path, help="audio files with .beats annotations (real recordings)")
     ap.add_argument("--quick", action="store_true", help="12 bars per rendered song instead of 24")
+    ap.add_argument("--only-folder", action="store_true", help="leave the rendered songs out")
     args = ap.parse_args()
-    songs = rendered(args.quick) + (annotated_folder(args.folder) if args.folder else [])
+    songs = ([] if args.only_folder else rendered(args.quick)) + (annotated_folder(args.folder) if args.folder else [])
     trackers = ["librosa"] + (["madmom"] if load_madmom() is not None else [])
     rows = [measure(s, t) for t in trackers for s in songs]
     print(f"{'song':18s} {'tracker':8s} {'F':>5s} {'CMLt':>5s} {'bpm':>11s} {'meter':>10s} {'downbeat':>8s} "

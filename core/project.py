@@ -38,6 +38,7 @@ from .fileio import atomic_write_text
 from .library import Library, open_library, tag_mask
 from .methods import DEFAULT_METHOD, METHODS, Method, Request, make_method, method_class
 from .music.analysis import SongAnalysis, analyze_song
+from .music.grid import strongest_phase
 from .plan import Pin, Placement, Plan, PlanError
 from .search import DEFAULT_COUNT, DEFAULT_RHO, MAX_COUNT, MIN_COUNT, SearchResult, search_round
 
@@ -113,7 +114,11 @@ class Project:
         if self._song is None or self._song_key != key:
             if self._raw_song is None:
                 self._raw_song = analyze_song(self.song_path, self.beats_per_bar, bpm=self.bpm)
-            grid = self._raw_song.grid.with_meter(self.beats_per_bar)
+            grid = self._raw_song.grid
+            if self.beats_per_bar is not None and self.beats_per_bar != grid.beats_per_bar:
+                # another meter has its own accented phase
+                grid = grid.with_meter(self.beats_per_bar,
+                                       strongest_phase(self._raw_song.features.beat_accent, self.beats_per_bar))
             if self.first_downbeat is not None:
                 grid = grid.with_meter(first_downbeat=int(np.argmin(np.abs(grid.beats - self.first_downbeat))))
             if self.tempo_factor != 1.0:

@@ -13,9 +13,12 @@ HAS_MADMOM = beats_module.load_madmom() is not None
 needs_madmom = pytest.mark.skipif(not HAS_MADMOM, reason="the 'beats' extra (madmom) is not installed")
 
 
-def beat_scores(song, beats):
-    ref, est = mir_eval.beat.trim_beats(song.beats), mir_eval.beat.trim_beats(beats)
-    return mir_eval.beat.f_measure(ref, est), mir_eval.beat.continuity(ref, est)[1]
+def tracked(style, bpm, meter, n_bars, tracker):
+    """A loosely played rendered song, its features by ``tracker``, and (F-measure, CMLt) of their beats."""
+    song = render_song(style, bpm, meter, n_bars=n_bars, seed=bpm, drift=0.02, jitter=0.008)
+    features = song_features(song.samples, SR, tracker=tracker)
+    ref, est = mir_eval.beat.trim_beats(song.beats), mir_eval.beat.trim_beats(features.beats)
+    return song, features, (mir_eval.beat.f_measure(ref, est), mir_eval.beat.continuity(ref, est)[1])
 
 
 def test_an_unknown_tracker_is_a_clear_error():
@@ -42,9 +45,7 @@ SONGS = [("rock", 132, 4), ("rock", 170, 4), ("waltz", 84, 3), ("waltz", 180, 3)
 
 @pytest.mark.parametrize("style,bpm,meter", SONGS, ids=[f"{s}-{b}-{m}" for s, b, m in SONGS])
 def test_librosa_finds_the_beats_and_the_meter_of_rendered_songs(style, bpm, meter):
-    song = render_song(style, bpm, meter, n_bars=16, seed=bpm, drift=0.02, jitter=0.008)
-    features = song_features(song.samples, SR, tracker="librosa")
-    f, cmlt = beat_scores(song, features.beats)
+    _, features, (f, cmlt) = tracked(style, bpm, meter, 16, "librosa")
     assert f > 0.95 and cmlt > 0.9
     assert features.tracker == "librosa" and features.meter == meter and features.meter_confidence > 0.5
 
@@ -61,9 +62,7 @@ MADMOM_SONGS = [("ballad", 72, 4), ("waltz", 180, 3), ("funk", 118, 3)]
 @needs_madmom
 @pytest.mark.parametrize("style,bpm,meter", MADMOM_SONGS, ids=[f"{s}-{b}-{m}" for s, b, m in MADMOM_SONGS])
 def test_madmom_finds_beats_downbeats_and_meter_of_rendered_songs(style, bpm, meter):
-    song = render_song(style, bpm, meter, n_bars=12, seed=bpm, drift=0.02, jitter=0.008)
-    features = song_features(song.samples, SR, tracker="madmom")
-    f, cmlt = beat_scores(song, features.beats)
+    song, features, (f, cmlt) = tracked(style, bpm, meter, 12, "madmom")
     assert f > 0.95 and cmlt > 0.9
     assert features.tracker == "madmom" and features.meter == meter
     # the downbeat activation is highest on the score's downbeats
