@@ -10,7 +10,8 @@ common beat-tracking data sets. That is how real recordings are measured.
 
 Figures (mir_eval, +-70 ms): F-measure, CMLt (correct metrical level, total),
 the median tempo, the detected meter and its confidence (the true meter from
-the score, or from the positions column), downbeat accuracy (the share of bar
+the score, or from the positions column), tempo Acc1 / Acc2 (within 4 %; Acc2
+also at x2, /2, x3, /3), downbeat accuracy (the share of bar
 starts within 70 ms of a true downbeat) and the analysis time per minute of
 audio. Printed as a table, then as JSON with the means per tracker and the peak RSS.
 """
@@ -62,15 +63,23 @@ def rendered(quick: bool) -> list[dict]:
              "meter": s.beats_per_bar} for s in songs]
 
 
+def tempo_correct(true_bpm: float, bpm: float, ratios: tuple[float, ...]) -> bool:
+    """Within 4 % of ``true_bpm`` times one of ``ratios`` (Acc1: 1 only; Acc2: octaves and thirds too)."""
+    return any(abs(bpm - r * true_bpm) <= 0.04 * r * true_bpm for r in ratios)
+
+
 def measure(song: dict, tracker: str) -> dict:
     start = time.perf_counter()
     f = song_features(song["samples"], song["sr"], tracker=tracker)
     seconds = time.perf_counter() - start
     ref, est = mir_eval.beat.trim_beats(song["beats"]), mir_eval.beat.trim_beats(f.beats)
+    true_bpm = 60 / float(np.median(np.diff(song["beats"])))
+    bpm = 60 / float(np.median(np.diff(f.beats))) if len(f.beats) > 1 else 0.0
     row = {"song": song["name"], "tracker": tracker, "F": mir_eval.beat.f_measure(ref, est),
            "CMLt": mir_eval.beat.continuity(ref, est)[1],
-           "true_bpm": 60 / float(np.median(np.diff(song["beats"]))),
-           "bpm": 60 / float(np.median(np.diff(f.beats))) if len(f.beats) > 1 else 0.0,
+           "true_bpm": true_bpm, "bpm": bpm,
+           "tempo_acc1": tempo_correct(true_bpm, bpm, (1.0,)),
+           "tempo_acc2": tempo_correct(true_bpm, bpm, (1.0, 2.0, 0.5, 3.0, 1 / 3)),
            "true_meter": song["meter"], "meter": f.meter, "meter_confidence": f.meter_confidence,
            "s_per_audio_min": seconds / (len(song["samples"]) / song["sr"] / 60)}
     if song["downbeats"] is not None and len(f.beats) > f.meter:
@@ -104,6 +113,8 @@ def main() -> None:
         known = [r for r in mine if r["true_meter"]]
         summary[t] = {"songs": len(mine), "mean_F": round(float(np.mean([r["F"] for r in mine])), 3),
                       "mean_CMLt": round(float(np.mean([r["CMLt"] for r in mine])), 3),
+                      "tempo_acc1": f"{sum(r['tempo_acc1'] for r in mine)}/{len(mine)}",
+                      "tempo_acc2": f"{sum(r['tempo_acc2'] for r in mine)}/{len(mine)}",
                       "meter_correct": f"{sum(r['meter'] == r['true_meter'] for r in known)}/{len(known)}",
                       "mean_downbeat_accuracy": round(float(np.mean([r.get("downbeat_accuracy", np.nan)
                                                                      for r in mine])), 3),

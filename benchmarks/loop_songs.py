@@ -5,11 +5,13 @@
 
 Each loop is a recorded performance cut to a whole number of beats: of the
 power-of-two beat counts (1 .. 32) exactly one gives a tempo in 85-170 bpm for
-every loop used here. Beats are evenly spaced from the loop's first onset (some
-loops begin with a rest: mika's first hit is an eighth in), which is taken as a
-downbeat. A loop is repeated to at least 40 s and written with a ``.beats`` file
-(time, position in a 4/4 bar). These annotations are derived, not hand-made: a
-loop whose first hit is an off-beat gets its beats a half-beat off.
+every loop used here, and the loop is taken to start on a downbeat. A loop is
+repeated to at least 40 s and written with a ``.beats`` file (time, position in a
+4/4 bar). The tempo is certain (the loop's length); the phase is an assumption
+that a loop beginning with a rest breaks (mika's first hit is an eighth in), so
+read F and CMLt of such a loop with care and trust the tempo columns. (Taking the
+first onset as the first beat instead fixes mika and breaks four others, whose
+first hit is a pickup.)
 The drone loop, which has no beat, is left out. These are real sounds but
 perfectly steady tempi: easier than a band's recording in that one respect.
 """
@@ -18,7 +20,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import librosa
 import numpy as np
 import soundfile as sf
 
@@ -41,9 +42,7 @@ def write_loop_song(loop: Path, out: Path) -> Path:
     repeats = int(np.ceil(SONG_SECONDS * sr / len(y)))
     song = np.tile(y, (repeats, 1))
     period = len(y) / sr / n_beats
-    onsets = librosa.onset.onset_detect(y=y.mean(axis=1), sr=sr, units="time", backtrack=True)
-    first = float(onsets[0]) % period if len(onsets) else 0.0
-    beats = first + np.arange(repeats * n_beats) * period
+    beats = np.arange(repeats * n_beats) * period
     target = out / f"{loop.stem}.wav"
     sf.write(str(target), song, sr)
     positions = np.arange(len(beats)) % BEATS_PER_BAR + 1
