@@ -109,3 +109,18 @@ def test_pinning_an_unknown_segment_is_refused(project):
     from core.errors import LibraryError
     with pytest.raises(LibraryError, match="nope"):
         set_pin(project, 0, "nope")
+
+
+def test_the_meter_is_the_detected_one_until_the_user_sets_one(write_click, tmp_path):
+    p = Project(song_path=str(write_click(bpm=100.0, seconds=20.0, beats_per_bar=3)))
+    assert p.beats_per_bar is None and p.song.grid.beats_per_bar == 3
+    path = tmp_path / "waltz.choreo"
+    p.save(path)
+    assert json.loads(path.read_text())["grid"]["beats_per_bar"] is None
+    assert Project.load(path).beats_per_bar is None
+    p.history.push(set_grid(p, beats_per_bar=6))
+    assert p.song.grid.beats_per_bar == 6
+    # the accented clicks (every third, from 0 s) still start the bars: 6 is a multiple of the accent period
+    assert all(abs(start / 1.8 - round(start / 1.8)) < 0.04 for start in p.song.grid.bars[:, 0])
+    p.history.undo()
+    assert p.beats_per_bar is None and p.song.grid.beats_per_bar == 3
