@@ -193,10 +193,16 @@ class MainWindow(QMainWindow):
         self.setWindowTitle(f"Choreo Studio - {name}{'' if self.undo.isClean() else ' *'}")
 
     # -- loading ---------------------------------------------------------------------------------------
-    def load_document(self) -> None:
-        """Analyse the song and load the library in a worker, then show (or make) the plan."""
-        project = self.project
-        self.ready = False
+    def load_document(self, project: Project | None = None, remember: str | None = None) -> None:
+        """Analyse ``project``'s song and load its library in a worker, then show (or make) the plan.
+
+        A new document replaces the current one only once it has loaded: a failed open
+        leaves the previous document as it was, and ``remember`` out of Recent files.
+        """
+        project = project or self.project
+        first = project is self.project
+        if first:
+            self.ready = False
         self.busy = True
         self.status("Loading song and library…")
 
@@ -212,6 +218,10 @@ class MainWindow(QMainWindow):
         def done(result):
             song, plan, samples = result
             self.busy = False
+            if project is not self.project:
+                self.adopt(project)
+            if remember:
+                self._remember(remember)
             self.player.load(samples, 22050)
             self.show_song()
             self.project.set_plan(plan)
@@ -478,8 +488,7 @@ class MainWindow(QMainWindow):
             return
         if not self.relink(project):
             return
-        self.replace_project(project)
-        self._remember(path)
+        self.replace_project(project, remember=path)
         if project.load_warnings:
             self.error("The project opened, but some of its fields were dropped:\n" + "\n".join(project.load_warnings))
 
@@ -496,7 +505,11 @@ class MainWindow(QMainWindow):
                 project.library_path = found
         return True
 
-    def replace_project(self, project: Project) -> None:
+    def replace_project(self, project: Project, remember: str | None = None) -> None:
+        """Open ``project`` in place of the current document once it has loaded."""
+        self.load_document(project, remember)
+
+    def adopt(self, project: Project) -> None:
         self.player.stop()
         self.project = project
         self.project.subscribe(self.on_project_changed)
@@ -504,14 +517,11 @@ class MainWindow(QMainWindow):
         self.selected_bar = None
         self.candidates_of.clear()
         self.update_title()
-        self.load_document()
 
     def open_song(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open song", "", "Audio (*.wav *.flac *.ogg *.mp3 *.m4a)")
         if path:
-            project = Project(song_path=path, library_path=self.project.library_path)
-            self.replace_project(project)
-            self._remember(path)
+            self.replace_project(Project(song_path=path, library_path=self.project.library_path), remember=path)
 
     def open_project(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open project", "", "Choreo Studio project (*.choreo)")

@@ -159,9 +159,17 @@ def test_playback_without_audio_runs_on_the_wall_clock(window, qtbot):
 def test_bad_song_is_reported_not_raised(window, qtbot, tmp_path):
     bad = tmp_path / "broken.wav"
     bad.write_bytes(b"not audio at all" * 50)
+    before, title = window.project, window.windowTitle()
     window.open_path(str(bad))
     qtbot.waitUntil(lambda: getattr(window, "last_error", "").startswith(str(bad)), timeout=30000)
     assert "broken.wav" in window.last_error
+    # the previous document is untouched and still works; the bad file is not a recent file
+    assert window.project is before and window.windowTitle() == title and window.ready
+    assert str(bad) not in [a.text() for a in window.recent_menu.actions()]
+    pins = dict(before.pins)
+    qtbot.keyClick(window, Qt.Key_G)
+    qtbot.waitUntil(lambda: not window.busy, timeout=30000)
+    assert window.project.plan is not None and window.project.pins == pins
 
 
 def test_video_export_from_the_studio(window, qtbot, tmp_path):
