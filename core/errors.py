@@ -19,3 +19,7 @@ class AudioError(ChoreoError):
 
 class LibraryError(ChoreoError):
     """A library that cannot be built, read or used for a song."""
+
+
+class Cancelled(ChoreoError):
+    """Long work the user cancelled (an import, a graph build)."""

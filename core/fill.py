@@ -2,13 +2,8 @@
 
     C(A, B)   = beta C_connect(A, B) + (1 - beta) C_music(q, B) + lambda C_stretch(q, B)
     C_music   = |A'_s(q) - A'_s(q^B)|
-    S_pose    = sum_l gamma_l h(v_l(i^A)) . h(v_l(j^B))
-    S_move    = sum_l gamma_l g[h(v_l(j^B) - v_l(i^A)) . h(v_l'(i^A))] g[h(v_l(j^B) - v_l(i^A)) . h(v_l'(j^B))]
-    C_connect = 1 / max(S_pose + S_move, EPS)^2
 
-with g[x] = max(x, 0), h(a) = a / |a| (0 for a = 0), i^A the last frame of A,
-j^B the first of B, gamma_l the link weights of ``core.motion.features.LINKS``
-(normalised to sum 1). EPS = 0.05 caps the cost of opposite poses at 400.
+with C_connect the join cost of ``core.connect``.
 
 C_stretch = |log2(bar duration / segment duration)|; a segment whose stretch
 factor falls outside [STRETCH_MIN, STRETCH_MAX] cannot fill the bar (a pinned
@@ -18,7 +13,9 @@ consecutive bars; other repetition is left to the costs.
 The graph has one layer per bar; a path's cost is the sum of its node terms
 (music, stretch) and edge terms (connect). Pinned bars have one node. The
 shortest path is found by dynamic programming over the layers, which is exactly
-Dijkstra on this acyclic graph. Pins cut the song into independent runs of free
+Dijkstra on this acyclic graph; each layer's step runs over the library's sparse
+transition graph with a bound that proves it exact (``core.transitions``), so
+no M x M array is formed. Pins cut the song into independent runs of free
 bars; each run's solution is cached, so changing one pin re-solves only the
 runs beside it.
 """
@@ -30,10 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import LibraryError
-from .library import Library, SegmentFeatures
-from .motion.features import LINK_WEIGHTS
+from .library import Library
+from .transitions import LayerRelaxer, TransitionGraph, library_graph
 
-EPS = 0.05
 STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
 DEFAULT_STRETCH_WEIGHT = 0.2
@@ -43,76 +39,6 @@ DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twi
 # the exact search under the repetition rule may spend about this many bar x segment x segment
 # steps of the dynamic programme (8 to 2,000 re-solves; about a second on 2 cores)
 REPEAT_SEARCH_WORK = 3e9
-
-
-def _unit(a: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(a, axis=-1, keepdims=True)
-    return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-12)
-
-
-def connect_costs(f: SegmentFeatures) -> np.ndarray:
-    """C_connect [M, M] (float32) between every pair of library segments, row A (from), column B (to)."""
-    return connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)
-
-
-# |e - x|^2 below this is a link that does not move across the join: h(0) = 0
-STILL = 1e-12
-
-
-def connect_cost_matrix(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: np.ndarray,
-                        entry_rate: np.ndarray) -> np.ndarray:
-    """C_connect [A, B] (float32) from poses A (their last frame) to poses B (their first frame).
-
-    exit_dir, exit_rate : [A, L, 3] link directions v_l(i^A) and rates v_l'(i^A)
-    entry_dir, entry_rate : [B, L, 3] the same at j^B
-
-    Per link, every dot product with h(v(j^B) - v(i^A)) expands into matrix
-    products (e.g. (e_B - x_A) . r_A = e_B . r_A - x_A . r_A), so no [A, B, L, 3]
-    array is ever formed. The expansions cancel where e_B is close to x_A (a
-    source continuing into its next bar), so they run in float64, in row chunks
-    that keep each temporary array near 64 MB.
-    """
-    NA, NB = len(exit_dir), len(entry_dir)
-    X, E = _unit(exit_dir), _unit(entry_dir)
-    RA, RB = _unit(exit_rate), _unit(entry_rate)
-    chunk = max(16, (1 << 23) // max(NB, 1))
-    out = np.empty((NA, NB), dtype=np.float32)
-    for a0 in range(0, NA, chunk):
-        a = slice(a0, min(a0 + chunk, NA))
-        s = np.zeros((a.stop - a.start, NB))
-        for l in range(X.shape[1]):
-            x, e, ra, rb = X[a, l], E[:, l], RA[a, l], RB[:, l]
-            xe = x @ e.T
-            s += LINK_WEIGHTS[l] * xe  # S_pose
-            n2 = (x * x).sum(1)[:, None] + (e * e).sum(1)[None, :] - 2 * xe
-            inv = np.where(n2 > STILL, 1.0 / np.sqrt(np.maximum(n2, STILL)), 0.0)
-            out_going = (ra @ e.T - (x * ra).sum(1)[:, None]) * inv
-            in_coming = ((e * rb).sum(1)[None, :] - x @ rb.T) * inv
-            s += LINK_WEIGHTS[l] * np.maximum(out_going, 0) * np.maximum(in_coming, 0)  # S_move
-        out[a] = 1.0 / np.maximum(s, EPS) ** 2
-    return out
-
-
-def connect_cost_pairs(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: np.ndarray,
-                       entry_rate: np.ndarray) -> np.ndarray:
-    """C_connect [n] of n pairs: from pose i (arrays [n, L, 3] at its last frame) to pose i of the
-    entry arrays (at its first frame), by the definition term by term."""
-    x, e = _unit(exit_dir), _unit(entry_dir)
-    gap = e - x
-    n2 = (gap * gap).sum(-1, keepdims=True)
-    d = np.where(n2 > STILL, gap / np.sqrt(np.maximum(n2, STILL)), 0.0)
-    s_pose = (x * e).sum(-1)
-    s_move = np.maximum((d * _unit(exit_rate)).sum(-1), 0) * np.maximum((d * _unit(entry_rate)).sum(-1), 0)
-    return 1.0 / np.maximum((s_pose + s_move) @ LINK_WEIGHTS, EPS) ** 2
-
-
-def library_connect(lib: Library) -> np.ndarray:
-    """``connect_costs`` of a library, computed once per library object (it does not depend on the song)."""
-    cached = getattr(lib, "_connect_costs", None)
-    if cached is None:
-        cached = connect_costs(lib.features)
-        lib._connect_costs = cached
-    return cached
 
 
 def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
@@ -158,8 +84,8 @@ class Filler:
     ----------
     bar_climax : [K] A'_s of each bar of the song
     bar_durations : [K] seconds
-    connect : [M, M] C_connect; computed from the library when not given (the
-        costly part, reusable across songs)
+    graph : the library's sparse transition graph (``core.transitions``); the
+        library's own (cached) when not given: the costly part, reused across songs
     allowed : [M] bool, segments that may fill free bars (e.g. a tag filter); pins are exempt
     repeat_window, repeat_run : the repetition rule (see ``repetition_violation``); 0 switches a part off
     """
@@ -169,15 +95,15 @@ class Filler:
     bar_durations: np.ndarray
     beta: float = DEFAULT_BETA
     stretch_weight: float = DEFAULT_STRETCH_WEIGHT
-    connect: np.ndarray | None = None
+    graph: TransitionGraph | None = None
     allowed: np.ndarray | None = None
     repeat_window: int = DEFAULT_REPEAT_WINDOW
     repeat_run: int = DEFAULT_REPEAT_RUN
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
 
     def __post_init__(self) -> None:
-        if self.connect is None:
-            self.connect = connect_costs(self.lib.features)
+        if self.graph is None:
+            self.graph = library_graph(self.lib)
         f = self.lib.features
         self.music = np.abs(self.bar_climax[:, None] - f.climax[None, :])  # [K, M]
         self.factor = stretch_factors(self.bar_durations, f.duration)
@@ -187,9 +113,8 @@ class Filler:
             self.fits &= np.asarray(self.allowed, bool)[None, :]
         node = (1 - self.beta) * self.music + self.stretch_weight * self.stretch
         self.node = np.where(self.fits, node, np.inf).astype(np.float32)
-        self.edge = (self.beta * self.connect).astype(np.float32)
-        np.fill_diagonal(self.edge, np.inf)
-        self.edge_t = np.ascontiguousarray(self.edge.T)
+        self.relaxer = LayerRelaxer(self.graph, self.beta)
+        self._pin_edges: dict[tuple[str, int], np.ndarray] = {}
         empty = np.flatnonzero(self.fits.sum(axis=1) < 2)
         if len(empty):
             q = int(empty[0])
@@ -210,6 +135,18 @@ class Filler:
         row[list(banned[q])] = np.inf
         return row
 
+    def pin_edge(self, side: str, m: int) -> np.ndarray:
+        """beta C_connect [M] (float32, inf at m) out of pinned segment m ("out") or into it ("in")."""
+        key = (side, m)
+        if key not in self._pin_edges:
+            row = self.graph.row(m) if side == "out" else self.graph.column(m)
+            row = (self.beta * row).astype(np.float32)
+            row[m] = np.inf
+            self._pin_edges[key] = row
+            if len(self._pin_edges) > RUN_CACHE:
+                self._pin_edges.pop(next(iter(self._pin_edges)))
+        return self._pin_edges[key]
+
     def _solve_run(self, a: int, b: int, left: int | None, right: int | None,
                    banned: dict[int, set[int]] | None = None) -> tuple[list[int], float]:
         """Best segments for free bars a..b-1 between fixed neighbours (None at the song's ends),
@@ -219,18 +156,14 @@ class Filler:
         if key in self._runs:
             self._runs.move_to_end(key)
             return self._runs[key]
-        cost = self._node(a, banned) + (self.edge[left] if left is not None else 0)
+        cost = self._node(a, banned) + (self.pin_edge("out", left) if left is not None else 0)
         back = []
-        total = np.empty_like(self.edge_t)
-        cols = np.arange(self.edge_t.shape[0])
         for q in range(a + 1, b):
-            # total[B, A]: reaching B from A; rows are contiguous, so the reduction over A is fast
-            np.add(self.edge_t, cost[None, :], out=total)
-            arg = np.argmin(total, axis=1)
+            best, arg = self.relaxer.relax(cost)
             back.append(arg)
-            cost = total[cols, arg] + self._node(q, banned)
+            cost = best + self._node(q, banned)
         if right is not None:
-            cost = cost + self.edge[:, right]
+            cost = cost + self.pin_edge("in", right)
         last = int(np.argmin(cost))
         best = float(cost[last])
         path = [last]
@@ -342,7 +275,7 @@ class Filler:
         K = self.n_bars
         bars = np.arange(K)
         connect = np.zeros(K)
-        connect[1:] = self.connect[segments[:-1], segments[1:]]
+        connect[1:] = self.graph.pair_costs(segments[:-1], segments[1:])
         music = self.music[bars, segments]
         stretch = self.stretch[bars, segments]
         total = float(self.beta * connect.sum() + (1 - self.beta) * music.sum() + self.stretch_weight * stretch.sum())

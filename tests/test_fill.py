@@ -1,24 +1,30 @@
 """The exact fill with pins (eq. 5-9)."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from core.errors import LibraryError
-from core.fill import STRETCH_MAX, Filler, brute_force, connect_costs
+from core.fill import STRETCH_MAX, Filler, brute_force
+from core.library import Library
+from core.transitions import graph_from_matrix
 
 
-def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5, window=1, run=0):
-    """A filler over the first segments of a library, for brute force (repetition rule off by default)."""
+def first_segments(lib, n):
+    """The library cut down to its first n segments."""
+    f = lib.features
+    few = replace(f, **{k: v[:n] for k, v in vars(f).items() if isinstance(v, np.ndarray)})
+    return Library(lib.skeleton, lib.roles, lib.fps, lib.dances, lib.segments[:n], few)
+
+
+def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5, window=1, run=0, connect=None):
+    """A filler over the first segments of a library, for brute force (repetition rule off by default);
+    ``connect`` sets C_connect by hand."""
     rng = np.random.default_rng(seed)
-    f = Filler(lib, rng.random(n_bars), np.full(n_bars, float(np.median(lib.features.duration))), beta=beta,
-               repeat_window=window, repeat_run=run)
-    keep = np.arange(n_segments)
-    f.node = f.node[:, keep]
-    f.edge = f.edge[np.ix_(keep, keep)]
-    f.edge_t = np.ascontiguousarray(f.edge.T)
-    f.connect = f.connect[np.ix_(keep, keep)]
-    f.music, f.stretch, f.fits = f.music[:, keep], f.stretch[:, keep], f.fits[:, keep]
-    f.factor = f.factor[:, keep]
-    return f
+    few = first_segments(lib, n_segments)
+    graph = None if connect is None else graph_from_matrix(connect)
+    return Filler(few, rng.random(n_bars), np.full(n_bars, float(np.median(lib.features.duration))), beta=beta,
+                  graph=graph, repeat_window=window, repeat_run=run)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -32,14 +38,10 @@ def test_fill_is_as_cheap_as_brute_force(demo_library, seed, pins):
 
 def looping_filler(lib, seed, window, run):
     """A small filler whose cheapest path would loop: segments 0 and 1 join almost for free."""
-    f = small_filler(lib, n_segments=6, n_bars=6, seed=seed, window=window, run=run)
     rng = np.random.default_rng(seed)
-    f.connect = rng.uniform(0.5, 2.0, f.connect.shape).astype(np.float32)
-    f.connect[0, 1] = f.connect[1, 0] = 0.01
-    f.edge = (f.beta * f.connect).astype(np.float32)
-    np.fill_diagonal(f.edge, np.inf)
-    f.edge_t = np.ascontiguousarray(f.edge.T)
-    return f
+    connect = rng.uniform(0.5, 2.0, (6, 6)).astype(np.float32)
+    connect[0, 1] = connect[1, 0] = 0.01
+    return small_filler(lib, n_segments=6, n_bars=6, seed=seed, window=window, run=run, connect=connect)
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -92,29 +94,6 @@ def test_changing_one_pin_resolves_only_the_runs_beside_it(demo_library):
     assert {(a, b) for a, b, *_ in new} == {(4, 7), (8, 12)}
 
 
-def test_connect_cost_follows_equations_7_to_9(demo_library):
-    f = demo_library.features
-    c = connect_costs(f)
-    h = lambda v: v / np.linalg.norm(v, axis=-1, keepdims=True) if np.linalg.norm(v) > 1e-9 else 0 * v
-    from core.motion.features import LINK_WEIGHTS as gamma
-    for a, b in [(0, 1), (5, 90), (120, 7), (33, 34)]:
-        s_pose = sum(gamma[l] * h(f.exit_dir[a, l]) @ h(f.entry_dir[b, l]) for l in range(len(gamma)))
-        s_move = 0.0
-        for l in range(len(gamma)):
-            step = h(f.entry_dir[b, l] - f.exit_dir[a, l])
-            s_move += gamma[l] * max(step @ h(f.exit_rate[a, l]), 0) * max(step @ h(f.entry_rate[b, l]), 0)
-        assert c[a, b] == pytest.approx(1 / max(s_pose + s_move, 0.05) ** 2, rel=1e-3)
-
-
-def test_connect_cost_is_lowest_for_the_natural_continuation(demo_library):
-    c = connect_costs(demo_library.features)
-    segs = demo_library.segments
-    nxt = [(i, i + 1) for i in range(len(segs) - 1)
-           if segs[i + 1].dance == segs[i].dance and segs[i + 1].start == segs[i].stop]
-    natural = np.array([c[a, b] for a, b in nxt])
-    assert np.median(natural) < np.median(c)
-
-
 def test_a_library_without_segments_near_the_tempo_is_too_small(demo_library):
     too_long = np.full(4, demo_library.features.duration.max() * STRETCH_MAX * 1.5)
     with pytest.raises(LibraryError, match="too small"):
@@ -142,29 +121,3 @@ def test_music_cost_is_equation_7(demo_library):
         assert c.music == pytest.approx(abs(climax[q] - demo_library.features.climax[c.segment]))
     m = 33
     assert f.music[1, m] == pytest.approx(abs(0.9 - demo_library.features.climax[m]))
-
-
-@pytest.mark.parametrize("which", ["demo", "shared"])
-def test_connect_costs_by_matrix_products_equal_the_definition_for_every_pair(demo_library, which, tmp_path):
-    from conftest import shared_files
-    from core.fill import connect_cost_pairs
-    from core.library import build_library
-    if which == "shared":
-        files = shared_files()
-        if not files:
-            pytest.skip("../shared/data/bvh is not present")
-        for f in files:
-            if "perfume" in str(f):
-                (tmp_path / f.name).write_bytes(f.read_bytes())
-        lib = build_library(tmp_path, bpm=120)
-    else:
-        lib = demo_library
-    f = lib.features
-    C = connect_costs(f)
-    a, b = (g.ravel() for g in np.meshgrid(np.arange(len(C)), np.arange(len(C)), indexing="ij"))
-    direct = connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b])
-    assert np.allclose(C[a, b], direct, rtol=1e-5)
-    # natural continuations (a bar into the next bar of its dance) are among the cheapest joins
-    nxt = [(m, m + 1) for m in range(len(lib) - 1) if lib.segments[m].dance == lib.segments[m + 1].dance]
-    cont = np.array([C[m, k] for m, k in nxt])
-    assert np.median(cont) < np.percentile(C, 10)

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from core.fill import Filler, library_connect
+from core.connect import connect_cost_matrix
+from core.fill import Filler
 from core.methods import METHODS, MethodError, describe_methods, make_method, parse_params
 from core.methods.random_walk import connect_threshold
 from core.motion.bvh import read_bvh, write_bvh
@@ -92,8 +93,7 @@ def test_authoring_step_is_the_fill_of_one_bar_after_a_pinned_one(project, demo_
     for q, m0 in ((5, 17), (12, 90)):
         previous = lib.segment_placement(m0, *bars[q - 1])
         step = method.step(request, previous, *bars[q])
-        two = Filler(lib, song.bar_climax[q - 1:q + 1], bars[q - 1:q + 1, 1] - bars[q - 1:q + 1, 0],
-                     connect=library_connect(lib))
+        two = Filler(lib, song.bar_climax[q - 1:q + 1], bars[q - 1:q + 1, 1] - bars[q - 1:q + 1, 0])
         assert step.segment == lib.segments[two.solve({0: m0}).segments[1]].id
         assert (step.start, step.end) == tuple(bars[q])
 
@@ -119,7 +119,8 @@ def test_random_walk_follows_graph_edges_and_its_seed(project, demo_library):
     c = project("random", seed=4).generate()
     assert a.segment_ids == b.segment_ids and a.segment_ids != c.segment_ids
     threshold = connect_threshold(lib, 0.2)
-    C = library_connect(lib)
+    f = lib.features
+    C = connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)
     bars = p.song.grid.bars
     fits = fits_stretch(stretch_factors(bars[:, 1] - bars[:, 0], lib.features.duration))
     idx = [lib.index(i) for i in a.segment_ids]
@@ -135,7 +136,8 @@ def test_random_walk_follows_graph_edges_and_its_seed(project, demo_library):
 
 
 def test_the_random_threshold_is_the_quantile_of_all_pairs(demo_library):
-    C = library_connect(demo_library).astype(float)
+    f = demo_library.features
+    C = connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate).astype(float)
     off = C[~np.eye(len(C), dtype=bool)]
     assert connect_threshold(demo_library, 0.3) == pytest.approx(np.quantile(off, 0.3), rel=0.05)
 

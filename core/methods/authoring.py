@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fill import (DEFAULT_BETA, DEFAULT_REPEAT_RUN, DEFAULT_REPEAT_WINDOW, DEFAULT_STRETCH_WEIGHT, Filler,
-                    connect_cost_matrix, library_connect)
+from ..connect import connect_cost_matrix
+from ..fill import DEFAULT_BETA, DEFAULT_REPEAT_RUN, DEFAULT_REPEAT_WINDOW, DEFAULT_STRETCH_WEIGHT, Filler
+from ..transitions import library_graph
 from ..music.climax import bar_means
 from ..plan import Placement, Plan
 from .base import Method, Parameter, Request
@@ -43,7 +44,7 @@ class Authoring(Method):
             song, lib = request.song, request.library
             bars = song.grid.bars
             filler = Filler(lib, song.bar_climax, bars[:, 1] - bars[:, 0], self.params["beta"],
-                            self.params["stretch_weight"], library_connect(lib), allowed,
+                            self.params["stretch_weight"], library_graph(lib), allowed,
                             self.params["repeat_window"], self.params["repeat_run"])
             if self.params["seed"]:
                 # exact ties are broken by a perturbation far below any real cost difference
@@ -91,7 +92,7 @@ def previous_connect(request: Request, previous: Placement) -> np.ndarray:
     """C_connect [M] from the end of ``previous`` to the start of every library segment."""
     lib = request.library
     if previous.segment is not None:
-        return library_connect(lib)[lib.index(previous.segment)].astype(float)
+        return library_graph(lib).row(lib.index(previous.segment)).astype(float)
     d = lib.dance_index(previous.dance, previous.mirrored)
     exit_dir, exit_rate = lib.pose_features([d], [previous.source_end - 1.0 / lib.fps], "exit")
     f = lib.features

@@ -42,7 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..fill import fits_stretch, library_connect, stretch_factors
+from ..fill import fits_stretch, stretch_factors
+from ..transitions import DEFAULT_K, library_graph
 from ..library import Library
 from ..music.features import beat_windows, song_tzanetakis
 from ..plan import Placement, Plan
@@ -93,7 +94,8 @@ class FeatureMatching(Method):
     summary = ("Matches how the music changes from bar to bar with how the motion changes, then prefers the "
                "dance whose features follow the music as the library's own dances do.")
     PARAMETERS = (
-        Parameter("successors", 20, "edges of the motion graph: best successors per segment", low=1),
+        Parameter("successors", 20, "edges of the motion graph: best successors per segment", low=1,
+                  high=DEFAULT_K),
         Parameter("beam", 64, "partial sequences kept per bar by the beam", low=1),
         Parameter("keep", 20, "complete sequences kept for the correlation rerank", low=1),
         Parameter("search_nodes", 2000, "expansions of the branch and bound after the beam", low=0),
@@ -163,9 +165,7 @@ class FeatureMatching(Method):
         for u, (a, k) in enumerate(units):
             cols = np.flatnonzero(table_n == k)
             fits[u, cols] = np.all([fits_bar[a + i, table_start[cols] + i] for i in range(k)], axis=0)
-        C = library_connect(lib)
-        kk = min(self.params["successors"], M - 1)
-        succ = np.argpartition(np.where(np.eye(M, dtype=bool), np.inf, C), kk, axis=1)[:, :kk]
+        succ = library_graph(lib).succ[:, :self.params["successors"]]
         corr = library_correlations(lib, self.params["min_r"]) if has_music.any() else None
         if corr is None:
             log.warning("method features: the library has no music, so no correlations: ranking by progression alone")
@@ -277,13 +277,12 @@ class FeatureMatching(Method):
         ranked = sorted(kept, key=lambda s: (self.rerank_error(ctx, s[1]), s[0]))
         cost, seq = ranked[0]
         lib = request.library
-        C = library_connect(lib)
         segments = np.concatenate([ctx["unit_start"][r] + np.arange(k) for (_, k), r in zip(ctx["units"], seq)])
         progression = {a: float(self.step_costs(ctx, u, seq[:u], np.array([r]))[0])
                        for u, ((a, _), r) in enumerate(zip(ctx["units"], seq))}
+        connect = np.r_[0.0, library_graph(lib).pair_costs(segments[:-1], segments[1:])]
         placements = [lib.segment_placement(int(m), *bars[q], pinned=q in pins,
-                                            cost={"progression": progression.get(q, 0.0),
-                                                  "connect": float(C[segments[q - 1], m]) if q else 0.0})
+                                            cost={"progression": progression.get(q, 0.0), "connect": float(connect[q])})
                       for q, m in enumerate(segments)]
         return self.plan(placements, self.progression_cost(ctx, seq), bar_based=True)
 
@@ -303,5 +302,6 @@ class FeatureMatching(Method):
             g, m, r = corr.level[:, 0].astype(int), corr.level[:, 1].astype(int), corr.level[:, 2]
             err = np.abs(r * ctx["music"][q, g] - ctx["motion"][cands][:, m]).sum(axis=1)
         else:
-            err = library_connect(lib)[last, cands] if last is not None else np.zeros(len(cands))
+            err = library_graph(lib).pair_costs(np.full(len(cands), last), cands) if last is not None \
+                else np.zeros(len(cands))
         return lib.segment_placement(int(cands[int(np.argmin(err))]), start, end)

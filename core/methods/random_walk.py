@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fill import DEFAULT_REPEAT_WINDOW, connect_cost_matrix, connect_cost_pairs, fits_stretch, stretch_factors
+from ..connect import connect_cost_matrix, connect_cost_pairs
+from ..fill import DEFAULT_REPEAT_WINDOW, fits_stretch, stretch_factors
 from ..library import Library
 from ..plan import Placement, Plan
 from .authoring import previous_connect

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..fill import connect_cost_matrix, fits_stretch, layered_shortest_path
+from ..connect import connect_cost_matrix
+from ..fill import fits_stretch, layered_shortest_path
 from ..library import Library
 from ..music.features import frame_rate, normaliser, song_frame_features, span_means
 from ..music.novelty import DELTA, KERNEL, LAMBDA, MIN_GAP, WINDOW, best_lag, novelty, snap_to_grid

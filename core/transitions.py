@@ -1,0 +1,336 @@
+"""The sparse transition graph: each segment's k cheapest successors and predecessors by C_connect.
+
+A library of M segments has M^2 joins, too many to hold once M reaches tens of
+thousands (20,000 segments: 1.6 GB as float32). The fill needs far fewer: at a
+join into segment B, the cheapest way in is almost always from one of B's few
+cheapest predecessors. The graph keeps, per segment, its k cheapest successors
+and predecessors (computed once per library in row blocks on every core, kept
+in the content-keyed cache), and ``LayerRelaxer`` turns them into an exact step
+of the fill's dynamic programme:
+
+    best(B) = min_A cost(A) + beta C(A, B)
+
+is taken over the listed in-edges of B (B's own predecessors and every A that
+lists B as a successor). Any join left out lists neither end, so
+
+    C(A, B) >= max(floor_in(B), floor_out(A))
+
+with floor_in(B) the k-th cheapest join into B and floor_out(A) the k-th
+cheapest out of A. The least cost over unlisted joins is therefore at least
+min_A cost(A) + beta max(floor_in(B), floor_out(A)), which sorting A by
+floor_out turns into one prefix and one suffix minimum per layer. Where the
+listed minimum does not beat that bound, B's exact minimum is computed over the
+A that could still beat it (the fall-back), so every step is exact.
+"""
+from __future__ import annotations
+
+import logging
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import cache
+from .errors import Cancelled
+from .connect import connect_cost_matrix, connect_cost_pairs
+
+GRAPH_VERSION = b"transitions-1"
+DEFAULT_K = 32
+ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
+COLUMN_CACHE_BYTES = 256 << 20  # exact columns kept for the fall-back
+log = logging.getLogger("choreo")
+
+
+class FeatureCosts:
+    """Exact C_connect computed from a library's ``SegmentFeatures`` on demand."""
+
+    def __init__(self, f) -> None:
+        self.f = f
+
+    def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """C_connect [n] of the index pairs (a[i], b[i])."""
+        f = self.f
+        return connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b]).astype(np.float32)
+
+    def block(self, rows: np.ndarray | slice, cols: np.ndarray | slice) -> np.ndarray:
+        """C_connect [len(rows), len(cols)] from segments ``rows`` into segments ``cols``."""
+        f = self.f
+        return connect_cost_matrix(f.exit_dir[rows], f.exit_rate[rows], f.entry_dir[cols], f.entry_rate[cols])
+
+
+class MatrixCosts:
+    """Exact C_connect from a dense matrix [M, M] (small libraries; costs set by hand in tests)."""
+
+    def __init__(self, C: np.ndarray) -> None:
+        self.C = np.asarray(C, np.float32)
+
+    def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.C[a, b]
+
+    def block(self, rows: np.ndarray | slice, cols: np.ndarray | slice) -> np.ndarray:
+        return self.C[rows][:, cols]
+
+
+@dataclass
+class TransitionGraph:
+    """The k cheapest joins out of and into every segment.
+
+    succ, succ_cost : [M, k] segments following A, cheapest first, and C_connect(A, succ)
+    pred, pred_cost : [M, k] segments preceding B, cheapest first, and C_connect(pred, B)
+    costs : the exact C_connect of any join (``FeatureCosts`` or ``MatrixCosts``), for the fall-back
+    complete : every join is listed (k = M - 1), so no bound is needed
+    """
+
+    succ: np.ndarray
+    succ_cost: np.ndarray
+    pred: np.ndarray
+    pred_cost: np.ndarray
+    costs: FeatureCosts | MatrixCosts = field(repr=False)
+    complete: bool = False
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.succ)
+
+    @property
+    def k(self) -> int:
+        return self.succ.shape[1]
+
+    def row(self, a: int) -> np.ndarray:
+        """C_connect [M] out of segment a into every segment (exact)."""
+        return self.costs.block(slice(a, a + 1), slice(None))[0]
+
+    def column(self, b: int) -> np.ndarray:
+        """C_connect [M] into segment b from every segment (exact)."""
+        return self.costs.block(slice(None), slice(b, b + 1))[:, 0]
+
+    def pair_costs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """C_connect [n] of the joins (a[i], b[i]) (exact)."""
+        return self.costs.pairs(np.asarray(a, int), np.asarray(b, int))
+
+
+def graph_from_matrix(C: np.ndarray, k: int = DEFAULT_K) -> TransitionGraph:
+    """The graph of a dense C_connect [M, M] (small libraries, and tests that set costs by hand)."""
+    C = np.asarray(C, np.float32)
+    M = len(C)
+    k = min(k, M - 1)
+    off = C.copy()
+    np.fill_diagonal(off, np.inf)
+    succ = np.argsort(off, axis=1, kind="stable")[:, :k]
+    pred = np.argsort(off, axis=0, kind="stable")[:k].T
+    return TransitionGraph(succ.astype(np.int32), np.take_along_axis(off, succ, 1), pred.astype(np.int32),
+                           np.take_along_axis(off.T, pred, 1), MatrixCosts(C), complete=k == M - 1)
+
+
+def build_graph(f, k: int = DEFAULT_K, progress: Callable[[float, str], None] | None = None,
+                cancelled: Callable[[], bool] | None = None, workers: int | None = None) -> TransitionGraph:
+    """The transition graph of library features ``f`` (``core.library.SegmentFeatures``).
+
+    C_connect is computed in blocks of ROWS_PER_BLOCK rows, never whole; each
+    block gives its rows' successors directly and is merged into the running k
+    best predecessors of every column. Blocks run on ``workers`` threads (all
+    cores by default: numpy releases the interpreter lock in its array loops).
+    """
+    M = len(f.duration)
+    k = min(k, M - 1)
+    starts = list(range(0, M, ROWS_PER_BLOCK))
+    succ = np.empty((M, k), np.int32)
+    succ_cost = np.empty((M, k), np.float32)
+    pred = np.zeros((k, M), np.int32)
+    pred_cost = np.full((k, M), np.inf, np.float32)
+
+    costs = FeatureCosts(f)
+
+    def block(a0: int) -> tuple[int, np.ndarray]:
+        C = costs.block(slice(a0, min(a0 + ROWS_PER_BLOCK, M)), slice(None))
+        n = len(C)
+        C[np.arange(n), a0 + np.arange(n)] = np.inf  # a segment never follows itself
+        return a0, C
+
+    report = progress or (lambda frac, msg: None)
+    n_workers = workers or os.cpu_count() or 1
+    with ThreadPoolExecutor(n_workers) as pool:
+        pending = [pool.submit(block, a0) for a0 in starts[:2 * n_workers]]  # a bounded number in flight
+        for done in range(len(starts)):
+            a0, C = pending.pop(0).result()
+            if done + len(pending) + 1 < len(starts):
+                pending.append(pool.submit(block, starts[done + len(pending) + 1]))
+            if cancelled is not None and cancelled():
+                for p in pending:
+                    p.cancel()
+                raise Cancelled("building the transition graph was cancelled")
+            n = len(C)
+            rows = slice(a0, a0 + n)
+            part = np.argpartition(C, k - 1, axis=1)[:, :k]
+            cost = np.take_along_axis(C, part, 1)
+            order = np.argsort(cost, axis=1, kind="stable")
+            succ[rows] = np.take_along_axis(part, order, 1)
+            succ_cost[rows] = np.take_along_axis(cost, order, 1)
+            stack = np.concatenate([pred_cost, C])
+            srcs = np.concatenate([pred, np.broadcast_to(np.arange(a0, a0 + n, dtype=np.int32)[:, None], (n, M))])
+            keep = np.argpartition(stack, k - 1, axis=0)[:k]
+            pred_cost = np.take_along_axis(stack, keep, 0)
+            pred = np.take_along_axis(srcs, keep, 0)
+            report((done + 1) / len(starts), f"transitions: {min(a0 + n, M):,} of {M:,} segments")
+    order = np.argsort(pred_cost, axis=0, kind="stable")
+    pred = np.take_along_axis(pred, order, 0).T.copy()
+    pred_cost = np.take_along_axis(pred_cost, order, 0).T.copy()
+    return TransitionGraph(succ, succ_cost, pred, pred_cost, costs, complete=k == M - 1)
+
+
+def graph_key(f, k: int) -> str:
+    """The cache key of a library's graph: its join features and k."""
+    parts = [GRAPH_VERSION, str(k).encode()]
+    parts += [np.ascontiguousarray(a, np.float64).tobytes() for a in (f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)]
+    return cache.content_key(*parts)
+
+
+def cached_graph(f, k: int = DEFAULT_K, progress: Callable[[float, str], None] | None = None,
+                 cancelled: Callable[[], bool] | None = None) -> TransitionGraph:
+    """``build_graph`` through the content-keyed cache (a changed library has another key)."""
+    M = len(f.duration)
+    key = graph_key(f, min(k, M - 1))
+    arrays = cache.load_arrays("transitions", key)
+    names = ("succ", "succ_cost", "pred", "pred_cost")
+    if arrays is not None:
+        if all(n in arrays and arrays[n].shape == (M, min(k, M - 1)) for n in names):
+            return TransitionGraph(*(arrays[n] for n in names), FeatureCosts(f), complete=k >= M - 1)
+        log.warning("the cached transition graph %s is damaged; computing it again", key[:12])
+    graph = build_graph(f, k, progress, cancelled)
+    cache.save_arrays("transitions", key, {n: getattr(graph, n) for n in names})
+    return graph
+
+
+def library_graph(lib, progress: Callable[[float, str], None] | None = None,
+                  cancelled: Callable[[], bool] | None = None) -> TransitionGraph:
+    """The transition graph of a library, computed once per library object (through the cache)."""
+    graph = getattr(lib, "_transition_graph", None)
+    if graph is None:
+        graph = cached_graph(lib.features, progress=progress, cancelled=cancelled)
+        lib._transition_graph = graph
+    return graph
+
+
+@dataclass
+class LayerRelaxer:
+    """One exact step of the layered dynamic programme over a transition graph, for one beta.
+
+    ``relax(cost)`` returns best [M] = min_A cost[A] + w(A, B) and the minimising A
+    [M], with w = beta C_connect in float32 (inf on A = B), exactly as the dense
+    programme finds them. ``fallbacks`` counts the (layer, B) steps the bound did
+    not prove; ``layers`` and ``fallback_layers`` count relaxations and those with
+    any fall-back.
+    """
+
+    graph: TransitionGraph
+    beta: float
+    fallbacks: int = 0
+    layers: int = 0
+    fallback_layers: int = 0
+
+    def __post_init__(self) -> None:
+        g = self.graph
+        M, k = g.pred.shape
+        # in-edges of B: its predecessors and the A listing B as a successor, once each, grouped by B
+        src = np.concatenate([g.pred.ravel(), np.repeat(np.arange(M, dtype=np.int32), k)])
+        dst = np.concatenate([np.repeat(np.arange(M, dtype=np.int32), k), g.succ.ravel()])
+        cost = np.concatenate([g.pred_cost.ravel(), g.succ_cost.ravel()])
+        edge_id = dst.astype(np.int64) * M + src
+        _, first = np.unique(edge_id, return_index=True)  # sorted by B, then A
+        self.src, self.dst = src[first], dst[first]
+        self.weight = (self.beta * cost[first]).astype(np.float32)
+        self.starts = np.searchsorted(self.dst, np.arange(M))
+        self.columns = ColumnCache(g, self.beta)
+        if g.complete:
+            self.floor_in = self.floor_out = None
+            return
+        self.floor_in = (self.beta * g.pred_cost[:, -1]).astype(np.float32)
+        floor_out = (self.beta * g.succ_cost[:, -1]).astype(np.float32)
+        self.by_floor_out = np.argsort(floor_out, kind="stable")
+        self.floor_out_sorted = floor_out[self.by_floor_out]
+        # A with floor_out(A) <= floor_in(B) are bounded by floor_in(B), the others by their own floor
+        self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.src)
+
+    def unlisted_bound(self, cost: np.ndarray) -> np.ndarray:
+        """[M] a lower bound on cost[A] + w(A, B) over every join (A, B) the graph does not list."""
+        c = cost[self.by_floor_out]
+        low = np.minimum.accumulate(c)  # min cost over A sorted below the split
+        high = np.minimum.accumulate((c + self.floor_out_sorted)[::-1])[::-1]  # over A above it
+        below = np.where(self.split > 0, low[np.maximum(self.split - 1, 0)] + self.floor_in, np.inf)
+        above = np.where(self.split < len(c), high[np.minimum(self.split, len(c) - 1)], np.inf)
+        return np.minimum(below, above)
+
+    def relax(self, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cost = np.asarray(cost, np.float32)
+        vals = cost[self.src] + self.weight
+        best, first = group_min(vals, self.starts, self.dst)
+        arg = self.src[first].astype(np.int64)
+        self.layers += 1
+        if self.floor_in is None:
+            return best, arg
+        bound = self.unlisted_bound(cost)
+        open_ = np.flatnonzero(best > bound)
+        if len(open_):
+            self.fallbacks += len(open_)
+            self.fallback_layers += 1
+            self._exact(cost, open_, best, arg)
+        return best, arg
+
+    def _exact(self, cost: np.ndarray, targets: np.ndarray, best: np.ndarray, arg: np.ndarray) -> None:
+        """best/arg at ``targets`` over every A, from their exact columns."""
+        step = max(1, self.columns.capacity // 2)
+        for c0 in range(0, len(targets), step):
+            chunk = targets[c0:c0 + step]
+            total = cost[None, :] + self.columns.get(chunk)
+            a = np.argmin(total, axis=1)
+            best[chunk] = total[np.arange(len(chunk)), a]
+            arg[chunk] = a
+
+
+class ColumnCache:
+    """Exact columns w(., B) = beta C_connect(., B) (float32 [M], inf at B) of the segments whose
+    layer step the bound did not prove, kept in a store of bounded size (oldest out first):
+    the same few segments tend to fall back layer after layer and solve after solve."""
+
+    def __init__(self, graph: TransitionGraph, beta: float, max_bytes: int = COLUMN_CACHE_BYTES) -> None:
+        M = graph.n_segments
+        self.graph, self.beta = graph, beta
+        self.capacity = int(max(2, min(M, max_bytes // (4 * M))))
+        self.store = np.empty((self.capacity, M), np.float32)  # pages are touched only as slots fill
+        self.slot_of = np.full(M, -1, np.int64)
+        self.owner = np.full(self.capacity, -1, np.int64)
+        self.hand = 0
+        self.computed = 0
+
+    def get(self, cols: np.ndarray) -> np.ndarray:
+        """[len(cols), M] the columns of ``cols`` (at most ``capacity`` of them)."""
+        cols = np.asarray(cols, np.int64)
+        missing = np.unique(cols[self.slot_of[cols] < 0])
+        if len(missing):
+            slots = (self.hand + np.arange(len(missing))) % self.capacity
+            self.hand = int((self.hand + len(missing)) % self.capacity)
+            evicted = self.owner[slots]
+            self.slot_of[evicted[evicted >= 0]] = -1
+            block = (self.beta * self.graph.costs.block(slice(None), missing)).astype(np.float32).T
+            block[np.arange(len(missing)), missing] = np.inf
+            self.store[slots] = block
+            self.owner[slots] = missing
+            self.slot_of[missing] = slots
+            self.computed += len(missing)
+        return self.store[self.slot_of[cols]]
+
+
+def group_min(vals: np.ndarray, starts: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum [G] and the position of its first occurrence [G] of each run of ``vals`` [n].
+
+    starts : [G] where each run begins (increasing); group : [n] each element's run id, sorted
+    """
+    low = np.minimum.reduceat(vals, starts)
+    hit = np.flatnonzero(vals == low[group])
+    return low, hit[np.r_[True, group[hit[1:]] != group[hit[:-1]]]]
