@@ -36,9 +36,9 @@ DEFAULT_STRETCH_WEIGHT = 0.2
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
 DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twice
-# the exact search under the repetition rule may spend about this many bar x segment x segment
-# steps of the dynamic programme (8 to 2,000 re-solves; about a second on 2 cores)
-REPEAT_SEARCH_WORK = 3e9
+# the exact search under the repetition rule may spend about this many bar x graph-edge steps of
+# the dynamic programme (8 to 2,000 re-solves; about half a second at 2,000 segments on 2 cores)
+REPEAT_SEARCH_WORK = 6e7
 
 
 def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
@@ -188,7 +188,7 @@ class Filler:
         budget, every remaining repeat of the cheapest
         solved branch is banned at once and re-solved until none is left; the
         benchmark measures the gap to brute force. The budget is REPEAT_SEARCH_WORK
-        steps of the dynamic programme, 8 to 2,000 re-solves.
+        edge steps of the dynamic programme, 8 to 2,000 re-solves.
         """
         pins = dict(pins or {})
         K = self.n_bars
@@ -223,7 +223,7 @@ class Filler:
         frontier = [(root[0], True, {}, root[1])]  # (cost or bound, solved?, bans, segments)
         spent = 1
         best = frontier[0]
-        budget = int(np.clip(REPEAT_SEARCH_WORK / (K * self.node.shape[1] ** 2), 8, 2000))
+        budget = int(np.clip(REPEAT_SEARCH_WORK / (K * self.relaxer.n_edges), 8, 2000))
         while frontier and spent < budget:
             i = min(range(len(frontier)), key=lambda k: (frontier[k][0], not frontier[k][1]))
             cost, done, banned, segments = frontier.pop(i)

@@ -1,0 +1,140 @@
+"""The sparse transition graph and the exact layer step over it."""
+import logging
+
+import numpy as np
+import pytest
+
+from core.connect import connect_cost_matrix
+from core.errors import Cancelled
+from core.fill import Filler, layered_shortest_path
+from core.transitions import LayerRelaxer, build_graph, cached_graph, graph_from_matrix
+from resources.synthetic_library import random_library
+
+
+def dense(f):
+    C = connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)
+    np.fill_diagonal(C, np.inf)
+    return C
+
+
+@pytest.mark.parametrize("structured", [True, False])
+def test_the_graph_lists_each_segments_k_cheapest_joins(structured):
+    f = random_library(300, seed=1, structured=structured).features
+    C = dense(f)
+    g = build_graph(f, k=8, workers=2)
+    assert np.allclose(g.succ_cost, np.sort(C, axis=1)[:, :8], rtol=1e-6)
+    assert np.allclose(g.pred_cost, np.sort(C, axis=0)[:8].T, rtol=1e-6)
+    rows = np.arange(300)[:, None]
+    assert np.array_equal(C[rows, g.succ], g.succ_cost) and np.array_equal(C[g.pred, rows], g.pred_cost)
+    assert not (g.succ == rows).any() and not (g.pred == rows).any()  # never a join into itself
+
+
+def test_one_worker_and_two_build_the_same_graph():
+    f = random_library(400, seed=2).features
+    a, b = build_graph(f, k=6, workers=1), build_graph(f, k=6, workers=2)
+    assert np.array_equal(a.succ_cost, b.succ_cost) and np.array_equal(a.pred_cost, b.pred_cost)
+
+
+@pytest.mark.parametrize("k", [2, 6, 20])
+@pytest.mark.parametrize("spread", [0.01, 1.0, 30.0])
+def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
+    """Every (k, cost spread) pair, including ones where the bound proves almost nothing and the
+    exact fall-back does most of the work."""
+    f = random_library(250, seed=3).features
+    C = dense(f)
+    relaxer = LayerRelaxer(build_graph(f, k=k), beta=0.5)
+    W = (0.5 * C).astype(np.float32)
+    rng = np.random.default_rng(k)
+    for trial in range(4):
+        cost = (rng.random(250) * spread).astype(np.float32)
+        cost[rng.random(250) < 0.2] = np.inf  # segments that do not fit the bar
+        best, arg = relaxer.relax(cost)
+        total = cost[:, None] + W
+        assert np.array_equal(best, total.min(axis=0))
+        assert np.array_equal(total[arg, np.arange(250)], best)  # the predecessor reaches that minimum
+    assert relaxer.layers == 4
+
+
+def test_the_fall_back_completes_the_steps_the_bound_leaves_open():
+    f = random_library(250, seed=3).features
+    relaxer = LayerRelaxer(build_graph(f, k=2), beta=0.5)
+    cost = (np.random.default_rng(1).random(250) * 30).astype(np.float32)
+    best, _ = relaxer.relax(cost)
+    assert relaxer.fallbacks > 50 and relaxer.columns.computed == relaxer.fallbacks
+    assert np.array_equal(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0))
+    relaxer.relax(cost)
+    assert relaxer.columns.computed == relaxer.fallbacks // 2  # the second step reuses the exact columns
+
+
+def test_the_bound_proves_most_steps_when_joins_are_sharp():
+    """Costs that vary little against the joins: the listed joins decide, no fall-back is needed."""
+    f = random_library(500, seed=4).features
+    relaxer = LayerRelaxer(build_graph(f, k=32), beta=0.5)
+    relaxer.relax(np.random.default_rng(0).random(500).astype(np.float32) * 0.01)
+    assert relaxer.fallbacks < 0.05 * 500
+
+
+@pytest.mark.parametrize("structured", [True, False])
+@pytest.mark.parametrize("pins", [{}, {0: 7, 20: 3}, {11: 40}])
+def test_the_sparse_fill_finds_the_dense_programmes_cost(structured, pins):
+    lib = random_library(600, seed=5, structured=structured)
+    K = 30
+    rng = np.random.default_rng(6)
+    f = Filler(lib, rng.random(K), np.full(K, 2.0), graph=build_graph(lib.features, k=12),
+               repeat_window=1, repeat_run=0)
+    plan = f.solve(pins)
+    W = (f.beta * dense(lib.features)).astype(np.float32)
+    node = [f.node[q].copy() for q in range(K)]
+    for q, m in pins.items():
+        only = np.full(len(lib), np.inf, np.float32)
+        only[m] = (1 - f.beta) * f.music[q, m] + f.stretch_weight * f.stretch[q, m]
+        node[q] = only
+    _, cost = layered_shortest_path(node, [W] * (K - 1))
+    assert plan.total_cost == pytest.approx(cost, rel=1e-5)
+    assert all(plan.segments[q] == m for q, m in pins.items())
+
+
+def test_the_sparse_fill_finds_the_dense_programmes_cost_on_a_real_library(demo_library):
+    K = 24
+    rng = np.random.default_rng(7)
+    d = float(np.median(demo_library.features.duration))
+    f = Filler(demo_library, rng.random(K), np.full(K, d), graph=build_graph(demo_library.features, k=4),
+               repeat_window=1, repeat_run=0)
+    plan = f.solve({5: 10})
+    W = (f.beta * dense(demo_library.features)).astype(np.float32)
+    node = [f.node[q] for q in range(K)]
+    node[5] = np.where(np.arange(len(demo_library)) == 10, f.node[5, 10], np.inf).astype(np.float32)
+    _, cost = layered_shortest_path(node, [W] * (K - 1))
+    assert plan.total_cost == pytest.approx(cost, rel=1e-5)
+
+
+def test_a_graph_from_a_matrix_lists_its_cheapest_joins():
+    C = np.array([[0, 3, 1, 2], [5, 0, 4, 6], [1, 1, 0, 9], [2, 8, 7, 0]], np.float32)
+    g = graph_from_matrix(C, k=2)
+    assert g.succ.tolist() == [[2, 3], [2, 0], [0, 1], [0, 2]]
+    assert g.pred.tolist() == [[2, 3], [2, 0], [0, 1], [0, 1]]
+    assert g.row(1).tolist() == [5, 0, 4, 6] and g.column(2).tolist() == [1, 4, 0, 7]
+
+
+def test_the_graph_is_cached_by_content_and_a_damaged_entry_is_rebuilt(caplog):
+    f = random_library(200, seed=8).features
+    first = cached_graph(f, k=5)
+    from core import cache
+    from core.transitions import graph_key
+    key = graph_key(f, 5)
+    assert cache.load_arrays("transitions", key) is not None
+    again = cached_graph(f, k=5)
+    assert np.array_equal(first.pred, again.pred)
+    cache.save_arrays("transitions", key, {"succ": first.succ[:3]})  # damaged: wrong shape, arrays missing
+    with caplog.at_level(logging.WARNING, logger="choreo"):
+        rebuilt = cached_graph(f, k=5)
+    assert "damaged" in caplog.text
+    assert np.array_equal(rebuilt.succ, first.succ)
+    other = random_library(200, seed=9).features  # another library, another key
+    assert graph_key(other, 5) != key
+
+
+def test_building_the_graph_can_be_cancelled():
+    f = random_library(600, seed=10).features
+    with pytest.raises(Cancelled):
+        build_graph(f, k=4, cancelled=lambda: True)
