@@ -1,16 +1,22 @@
 """Engine timings, printed as JSON.
 
-    python benchmarks/bench_engine.py [--quick]
+    python benchmarks/bench_engine.py [--quick] [--sizes=500,2000,20000]
 
-Fill of 90 and 180 bars from synthetic libraries of 500, 2,000 and 10,000
-segments; a re-fill after one pin change; one feedback round; importing the demo
-library cold and warm; and, at 500 segments, scipy's Dijkstra on the explicit
+On synthetic libraries with the structure of real ones (``resources.synthetic_library``:
+dances whose bars continue into each other) of 500, 2,000 and 20,000 segments:
+the transition graph's build, the fill of 90 and 180 bars with and without the
+repetition rule, a re-fill after one pin change, how often the layer bound
+needed the exact fall-back, one feedback round, and the peak resident memory so
+far (sizes run in increasing order, so each line's peak is its own). Also, when
+``../shared/data/bvh`` is there, a library of real motion: the Perfume dances
+cut at 24 tempi (mirrored), and at 500 segments scipy's Dijkstra on the explicit
 bar-layered graph for the same costs.
 """
 from __future__ import annotations
 
 import json
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -22,26 +28,16 @@ from scipy.sparse.csgraph import dijkstra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from core.connect import connect_cost_matrix  # noqa: E402
 from core.fill import Filler, brute_force, repetition_violation  # noqa: E402
 from core.library import Library, Segment, SegmentFeatures  # noqa: E402
 from core.search import relevance, search_round  # noqa: E402
+from core.transitions import build_graph  # noqa: E402
+from resources.synthetic_library import random_library  # noqa: E402
 
 
-def synthetic_library(M: int, seed: int = 0) -> Library:
-    rng = np.random.default_rng(seed)
-    L = 10
-
-    def unit(shape):
-        v = rng.standard_normal(shape)
-        return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-    f = SegmentFeatures(intensity=rng.random(M), climax=rng.random(M), rms=rng.random(M),
-                        duration=rng.uniform(1.6, 2.4, M), entry_dir=unit((M, L, 3)), entry_rate=rng.standard_normal((M, L, 3)),
-                        exit_dir=unit((M, L, 3)), exit_rate=rng.standard_normal((M, L, 3)),
-                        shape=rng.standard_normal((M, 240)), music=rng.standard_normal((M, 30)),
-                        motion=rng.standard_normal((M, 37)), sim_scale=480.0)
-    segs = [Segment(f"s:{i}", 0, i, 0, 1, float(f.duration[i])) for i in range(M)]
-    return Library(None, {}, 30.0, [], segs, f)
+def peak_rss_mb() -> float:
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
 
 def timed(fn, repeat=3):
@@ -53,12 +49,15 @@ def timed(fn, repeat=3):
     return best, out
 
 
-def explicit_dijkstra(filler: Filler) -> tuple[float, float]:
-    """Seconds and cost of scipy's Dijkstra on the explicit graph: source, K layers of M nodes, sink."""
+def explicit_dijkstra(filler: Filler) -> tuple[float, float, float]:
+    """Seconds to build, seconds to search, and cost of scipy's Dijkstra on the explicit graph:
+    source, K layers of M nodes, sink, with the dense C_connect (small libraries only)."""
     K, M = filler.node.shape
+    f = filler.lib.features
+    edge = filler.beta * connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate).astype(np.float64)
+    np.fill_diagonal(edge, np.inf)
     t0 = time.perf_counter()
     node = filler.node.astype(np.float64)
-    edge = filler.edge.astype(np.float64)
     rows, cols, vals = [], [], []
     src, sink = K * M, K * M + 1
     ok0 = np.isfinite(node[0])
@@ -81,7 +80,7 @@ def repetition_gap(cases: int) -> dict:
     (5 segments, 7 bars, no segment twice within 3 bars, no 2-bar source run twice)."""
     gaps = []
     for seed in range(cases):
-        lib = synthetic_library(5, seed)
+        lib = random_library(5, seed, structured=False)
         rng = np.random.default_rng(seed)
         f = Filler(lib, rng.random(7), np.full(7, 2.0), repeat_window=3, repeat_run=2)
         plan = f.solve({})
@@ -92,40 +91,82 @@ def repetition_gap(cases: int) -> dict:
             "mean_gap": round(float(gaps.mean()), 4), "max_gap": round(float(gaps.max()), 4)}
 
 
-def main(quick: bool = False) -> dict:
-    out: dict = {"fill": [], "dijkstra_check": None}
-    sizes = (500, 2000) if quick else (500, 2000, 10000)
+
+
+def real_motion_library() -> Library | None:
+    """The shared Perfume dances (real capture) cut at 24 tempi from 96 to 142 bpm, mirrored, as one
+    library: about 2,250 segments of real poses (None without ../shared/data/bvh)."""
+    import shutil
+    from core.library import build_library
+    src = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh" / "perfume"
+    if not src.is_dir():
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        for f in sorted(src.glob("*.bvh")):
+            shutil.copy(f, Path(tmp) / f.name)
+        libs = [build_library(tmp, bpm=float(bpm), mirror=True) for bpm in np.arange(96, 144, 2.0)]
+    arrays = {k: np.concatenate([getattr(lib.features, k) for lib in libs])
+              for k, v in vars(libs[0].features).items() if isinstance(v, np.ndarray)}
+    segments, dances = [], 0
+    for i, lib in enumerate(libs):
+        segments += [Segment(f"{s.id}@{i}", s.dance + dances, s.bar, s.start, s.stop, s.duration) for s in lib.segments]
+        dances += len(lib.dances)
+    return Library(None, {}, libs[0].fps, [], segments, SegmentFeatures(sim_scale=libs[0].features.sim_scale, **arrays))
+
+
+def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
+    """Graph build, fills, re-fill and fall-back figures of one library."""
+    M = len(lib)
+    t_graph, graph = timed(lambda: build_graph(lib.features), repeat=1)
+    rows = []
+    duration = float(np.median(lib.features.duration))
+    for K in bars:
+        rng = np.random.default_rng(K)
+        climax = rng.random(K)
+        free = Filler(lib, climax, np.full(K, duration), graph=graph, repeat_window=1, repeat_run=0)
+        t_free, _ = timed(lambda: (free._runs.clear(), free.solve({}))[1], repeat=2)
+        r = free.relaxer
+        t_setup, filler = timed(lambda: Filler(lib, climax, np.full(K, duration), graph=graph), repeat=1)
+        pins = {10: 0, K // 2: 1}
+        t_fill, plan = timed(lambda: (filler._runs.clear(), filler.solve(pins))[1], repeat=2)
+        # moving the pin of bar 10 re-solves bars 0-9 and 11..K/2-1 only
+        t_refill, _ = timed(lambda: filler.solve({10: 2, K // 2: 1}), repeat=1)
+        row = {"library": label, "segments": M, "bars": K, "graph_build_s": round(t_graph, 3),
+               "graph_edges": r.n_edges, "fill_setup_s": round(t_setup, 4),
+               "fill_without_rule_s": round(t_free, 4), "fill_with_rule_s": round(t_fill, 4),
+               "refill_after_one_pin_change_s": round(t_refill, 4),
+               "layers_with_fallback": round(r.fallback_layers / r.layers, 3),
+               "fallback_share_of_segments": round(r.fallbacks / r.layers / M, 4),
+               "keeps_repetition_rule": repetition_violation(plan.segments, set(pins), filler._source_order(),
+                                                             filler.repeat_window, filler.repeat_run) is None,
+               "peak_rss_mb": peak_rss_mb()}
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr)
+    return rows
+
+
+def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
+    out: dict = {"fill": [], "dijkstra_check": None, "feedback_round_s": {}}
+    sizes = sizes or ((500, 2000) if quick else (500, 2000, 20000))
     for M in sizes:
-        lib = synthetic_library(M)
-        for K in (90, 180):
-            rng = np.random.default_rng(K)
-            t_setup, filler = timed(lambda: Filler(lib, rng.random(K), np.full(K, 2.0)), repeat=1)
-            t_fill, plan = timed(lambda: (filler._runs.clear(), filler.solve({10: 0, K // 2: 1}))[1])
-            filler.solve({10: 0, K // 2: 1})
-            # moving the pin of bar 10 re-solves bars 0-9 and 11..K/2-1 only
-            t_refill, _ = timed(lambda: filler.solve({10: 2, K // 2: 1}), repeat=1)
-            row = {"segments": M, "bars": K, "cost_matrices_s": round(t_setup, 4), "fill_s": round(t_fill, 4),
-                   "refill_after_one_pin_change_s": round(t_refill, 4)}
-            if M == 500 and K == 90:
-                # Dijkstra knows no repetition rule beyond consecutive bars: compare with it switched off
-                exact = Filler(lib, filler.bar_climax, filler.bar_durations, connect=filler.connect,
-                               repeat_window=1, repeat_run=0)
-                b, d, cost = explicit_dijkstra(exact)
-                free = exact.solve({})
-                t_free, _ = timed(lambda: (exact._runs.clear(), exact.solve({}))[1])
-                out["dijkstra_check"] = {"segments": M, "bars": K, "dp_s": round(t_free, 4),
-                                         "scipy_graph_build_s": round(b, 4), "scipy_dijkstra_s": round(d, 4),
-                                         "ratio_dijkstra_over_dp": round(d / t_free, 2),
-                                         "dp_cost": free.total_cost, "dijkstra_cost": cost,
-                                         "same_cost": bool(np.isclose(free.total_cost, cost, rtol=1e-5))}
-            row["keeps_repetition_rule"] = repetition_violation(
-                plan.segments, {10, K // 2}, filler._source_order(), filler.repeat_window, filler.repeat_run) is None
-            out["fill"].append(row)
-            print(json.dumps(row), file=sys.stderr)
+        lib = random_library(M)
+        out["fill"] += fill_figures(lib, (90, 180) if M <= 2000 else (90,), "synthetic")
+        if M == 500:
+            rng = np.random.default_rng(90)
+            # Dijkstra knows no repetition rule beyond consecutive bars: compare with it switched off
+            exact = Filler(lib, rng.random(90), np.full(90, 2.0), repeat_window=1, repeat_run=0)
+            b, d, cost = explicit_dijkstra(exact)
+            t_free, free = timed(lambda: (exact._runs.clear(), exact.solve({}))[1])
+            out["dijkstra_check"] = {"segments": M, "bars": 90, "dp_s": round(t_free, 4),
+                                     "scipy_graph_build_s": round(b, 4), "scipy_dijkstra_s": round(d, 4),
+                                     "dp_cost": free.total_cost, "dijkstra_cost": cost,
+                                     "same_cost": bool(np.isclose(free.total_cost, cost, rtol=1e-5))}
         rel = relevance(np.random.default_rng(0).random(90), 5, lib)
         t_search, _ = timed(lambda: search_round(lib, rel, list(range(12)), [3, 7], 2))
-        out.setdefault("feedback_round_s", {})[M] = round(t_search, 5)
-
+        out["feedback_round_s"][M] = round(t_search, 5)
+    real = real_motion_library()
+    if real is not None:
+        out["fill"] += fill_figures(real, (90,), "real motion (Perfume, 24 cuts, mirrored)")
     out["repetition_rule_gap"] = repetition_gap(cases=4 if quick else 12)
     with tempfile.TemporaryDirectory() as cache:
         os.environ["CHOREO_CACHE"] = cache
@@ -138,8 +179,11 @@ def main(quick: bool = False) -> dict:
         t0 = time.perf_counter()
         build_library(folder)
         out["demo_import_s"] = {"cold": round(cold, 3), "warm": round(time.perf_counter() - t0, 3)}
+    out["peak_rss_mb"] = peak_rss_mb()
     return out
 
 
 if __name__ == "__main__":
-    print(json.dumps(main("--quick" in sys.argv), indent=2))
+    sizes = next((tuple(int(x) for x in a.split("=", 1)[1].split(",")) for a in sys.argv if a.startswith("--sizes=")),
+                 None)
+    print(json.dumps(main("--quick" in sys.argv, sizes), indent=2))

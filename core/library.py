@@ -37,6 +37,7 @@ from .music.audio import SAMPLE_RATE, load_audio
 from .music.features import N_FEATURES, TZ_NAMES, beat_windows, song_frame_features, tzanetakis_features
 from .music.grid import BarGrid, grid_from_tempo, make_grid
 from .plan import Placement
+from .transitions import library_graph
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 # library-2: each dance keeps the 30-D frame features of its own music (music similarity)
@@ -399,6 +400,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         try:
             lib = load_library(cached)
             lib.source = str(folder)
+            library_graph(lib, lambda f, m: report(0.9 + 0.1 * f, m))
             report(1.0, "loaded from cache")
             return lib
         except LibraryError:
@@ -410,7 +412,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     segments: list[Segment] = []
     parts: list[dict[str, np.ndarray]] = []
     for n, (f, (audio, meta)) in enumerate(zip(files, sidecars)):
-        report(n / len(files), f"importing {f.name}")
+        report(0.9 * n / len(files), f"importing {f.name}")
         try:
             motion = drop_static_root(read_bvh(f))
             if ref is None:
@@ -438,9 +440,11 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         raise LibraryError(f"{folder}: yields {len(segments)} bar segments; at least 2 are needed")
     lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder),
                   {"bpm": bpm, "mirror": mirror, "beats_per_bar": beats_per_bar})
-    report(1.0, f"{len(segments)} segments from {len(files)} files")
     if use_cache:
         save_library(cached, lib)
+    # the joins do not depend on the song: computed (and cached) once, as part of the import
+    library_graph(lib, lambda f, m: report(0.9 + 0.1 * f, m))
+    report(1.0, f"{len(segments)} segments from {len(files)} files")
     return lib
 
 
