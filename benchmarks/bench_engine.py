@@ -9,8 +9,8 @@ repetition rule, a re-fill after one pin change, how often the layer bound
 needed the exact fall-back, one feedback round, and the peak resident memory so
 far (sizes run in increasing order, so each line's peak is its own). Also, when
 ``../shared/data/bvh`` is there, a library of real motion: the Perfume dances
-cut at 24 tempi (mirrored), and at 500 segments scipy's Dijkstra on the explicit
-bar-layered graph for the same costs.
+cut at 24 tempi (mirrored); and last, at 500 segments, scipy's Dijkstra on the
+explicit bar-layered graph for the same costs.
 """
 from __future__ import annotations
 
@@ -151,23 +151,24 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     for M in sizes:
         lib = random_library(M)
         out["fill"] += fill_figures(lib, (90, 180) if M <= 2000 else (90,), "synthetic")
-        if M == 500:
-            rng = np.random.default_rng(90)
-            # Dijkstra knows no repetition rule beyond consecutive bars: compare with it switched off
-            exact = Filler(lib, rng.random(90), np.full(90, 2.0), repeat_window=1, repeat_run=0)
-            b, d, cost = explicit_dijkstra(exact)
-            t_free, free = timed(lambda: (exact._runs.clear(), exact.solve({}))[1])
-            out["dijkstra_check"] = {"segments": M, "bars": 90, "dp_s": round(t_free, 4),
-                                     "scipy_graph_build_s": round(b, 4), "scipy_dijkstra_s": round(d, 4),
-                                     "dp_cost": free.total_cost, "dijkstra_cost": cost,
-                                     "same_cost": bool(np.isclose(free.total_cost, cost, rtol=1e-5))}
         rel = relevance(np.random.default_rng(0).random(90), 5, lib)
         t_search, _ = timed(lambda: search_round(lib, rel, list(range(12)), [3, 7], 2))
         out["feedback_round_s"][M] = round(t_search, 5)
     real = real_motion_library()
     if real is not None:
         out["fill"] += fill_figures(real, (90,), "real motion (Perfume, 24 cuts, mirrored)")
+    out["peak_rss_mb"] = peak_rss_mb()
     out["repetition_rule_gap"] = repetition_gap(cases=4 if quick else 12)
+    # last: the explicit graph holds every bar x segment x segment edge (over 1 GB at 500 segments)
+    lib = random_library(500)
+    rng = np.random.default_rng(90)
+    exact = Filler(lib, rng.random(90), np.full(90, 2.0), repeat_window=1, repeat_run=0)
+    b, d, cost = explicit_dijkstra(exact)
+    t_free, free = timed(lambda: (exact._runs.clear(), exact.solve({}))[1])
+    out["dijkstra_check"] = {"segments": 500, "bars": 90, "dp_s": round(t_free, 4),
+                             "scipy_graph_build_s": round(b, 4), "scipy_dijkstra_s": round(d, 4),
+                             "dp_cost": free.total_cost, "dijkstra_cost": cost,
+                             "same_cost": bool(np.isclose(free.total_cost, cost, rtol=1e-5))}
     with tempfile.TemporaryDirectory() as cache:
         os.environ["CHOREO_CACHE"] = cache
         from resources.demo import demo_library_folder
@@ -179,7 +180,6 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
         t0 = time.perf_counter()
         build_library(folder)
         out["demo_import_s"] = {"cold": round(cold, 3), "warm": round(time.perf_counter() - t0, 3)}
-    out["peak_rss_mb"] = peak_rss_mb()
     return out
 
 

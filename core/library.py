@@ -115,6 +115,7 @@ class Library:
 
     def __post_init__(self) -> None:
         self._by_id = {s.id: i for i, s in enumerate(self.segments)}
+        self._shape_sq = (self.features.shape ** 2).sum(1)  # once: a feedback round asks Sim many times
 
     def __len__(self) -> int:
         return len(self.segments)
@@ -177,9 +178,10 @@ class Library:
 
     def similarity(self, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
         """Sim [len(rows), len(cols)] in [0, 1]: exp(-|shape_a - shape_b|^2 / sim_scale)."""
-        a = self.features.shape[rows]
-        b = self.features.shape if cols is None else self.features.shape[cols]
-        d2 = (a ** 2).sum(1)[:, None] + (b ** 2).sum(1)[None, :] - 2 * a @ b.T
+        shape, sq = self.features.shape, self._shape_sq
+        a = shape[rows]
+        b, b_sq = (shape, sq) if cols is None else (shape[cols], sq[cols])
+        d2 = sq[rows][:, None] + b_sq[None, :] - 2 * a @ b.T
         return np.exp(-np.maximum(d2, 0) / self.features.sim_scale)
 
 
