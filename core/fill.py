@@ -159,9 +159,10 @@ class Filler:
         cost = self._node(a, banned) + (self.pin_edge("out", left) if left is not None else 0)
         back = []
         for q in range(a + 1, b):
-            best, arg = self.relaxer.relax(cost)
+            node = self._node(q, banned)
+            best, arg = self.relaxer.relax(cost, needed=np.isfinite(node))
             back.append(arg)
-            cost = best + self._node(q, banned)
+            cost = best + node
         if right is not None:
             cost = cost + self.pin_edge("in", right)
         last = int(np.argmin(cost))

@@ -266,7 +266,10 @@ class LayerRelaxer:
         above = np.where(self.split < len(c), high[np.minimum(self.split, len(c) - 1)], np.inf)
         return np.minimum(below, above)
 
-    def relax(self, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def relax(self, cost: np.ndarray, needed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """best [M] and arg [M] for the layer costs ``cost`` [M]; with ``needed`` [M] bool, only those
+        entries are exact (the others are the listed minimum, an upper bound: e.g. segments the next
+        bar cannot use)."""
         cost = np.asarray(cost, np.float32)
         vals = cost[self.src] + self.weight
         best, first = group_min(vals, self.starts, self.dst)
@@ -275,7 +278,8 @@ class LayerRelaxer:
         if self.floor_in is None:
             return best, arg
         bound = self.unlisted_bound(cost)
-        open_ = np.flatnonzero(best > bound)
+        unproved = best > bound
+        open_ = np.flatnonzero(unproved if needed is None else unproved & needed)
         if len(open_):
             self.fallbacks += len(open_)
             self.fallback_layers += 1

@@ -66,6 +66,18 @@ def test_the_fall_back_completes_the_steps_the_bound_leaves_open():
     assert relaxer.columns.computed == relaxer.fallbacks // 2  # the second step reuses the exact columns
 
 
+def test_a_step_asked_for_some_segments_is_exact_there_and_an_upper_bound_elsewhere():
+    f = random_library(250, seed=3).features
+    relaxer = LayerRelaxer(build_graph(f, k=2), beta=0.5)
+    rng = np.random.default_rng(2)
+    cost = (rng.random(250) * 30).astype(np.float32)
+    needed = rng.random(250) < 0.3
+    best, _ = relaxer.relax(cost, needed)
+    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
+    assert np.array_equal(best[needed], exact[needed]) and (best >= exact).all()
+    assert relaxer.fallbacks <= needed.sum()
+
+
 def test_the_bound_proves_most_steps_when_joins_are_sharp():
     """Costs that vary little against the joins: the listed joins decide, no fall-back is needed."""
     f = random_library(500, seed=4).features
