@@ -75,16 +75,15 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     J = lib.skeleton.n_joints
     rotations = np.zeros((n_frames, J, 4))
     translations = np.zeros((n_frames, J, 3))
+    pieces = {q: resample(lib.dances[lib.dance_index(p.dance, p.mirrored)].motion,
+                          p.source_times(np.arange(first[q], last[q]) / fps))
+              for q, p in enumerate(placements) if last[q] > first[q]}
+    yaw_start, yaw_end = _piece_headings(lib, list(pieces.values()))
     pos = np.zeros(3)
     yaw = 0.0
-    for q, p in enumerate(placements):
-        if last[q] <= first[q]:
-            continue
-        motion = lib.dances[lib.dance_index(p.dance, p.mirrored)].motion
-        piece = resample(motion, p.source_times(np.arange(first[q], last[q]) / fps))
+    for (q, piece), yaw0, (end_a, end_b) in zip(pieces.items(), yaw_start, yaw_end):
         n = piece.n_frames
         root = piece.translations[:, 0]
-        yaw0 = headings(joint_positions(piece.frames(0, 1)), lib.roles)[0]
         turn = yaw - yaw0
         ground = (root - root[0]) * [1.0, 0.0, 1.0]
         placed = np.einsum("ij,tj->ti", yaw_matrices(np.array([turn]))[0], ground) + pos
@@ -97,8 +96,7 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
         # continue one frame beyond the end, so consecutive placements do not repeat a position
         step = placed[-1] - placed[-2] if n > 1 else np.zeros(3)
         pos = (placed[-1] + step) * [1.0, 0.0, 1.0]
-        yaw_end = headings(joint_positions(piece.frames(max(0, n - 2), n)), lib.roles) + turn
-        yaw = float(yaw_end[-1] + np.angle(np.exp(1j * (yaw_end[-1] - yaw_end[0]))))
+        yaw = float(end_b + turn + np.angle(np.exp(1j * (end_b - end_a))))
     rotations[:first[0]] = rotations[first[0]]
     translations[:first[0]] = translations[first[0]]
     rotations[last[-1]:] = rotations[last[-1] - 1]
@@ -117,6 +115,16 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
                          int(np.ceil((p.end - p.blend_out) * fps - 1e-9))] = False
         dance = hold_planted_feet(dance, contacts, lib.roles, editable)
     return dance, seams
+
+
+def _piece_headings(lib: Library, pieces: list[Motion]) -> tuple[np.ndarray, np.ndarray]:
+    """Facing yaw of each piece's first frame [P], and of its last two frames [P, 2] (the same
+    frame twice for a one-frame piece), from one forward-kinematics pass over those frames only."""
+    index = np.array([[0, max(0, p.n_frames - 2), p.n_frames - 1] for p in pieces])
+    frames = Motion(lib.skeleton, lib.fps, np.concatenate([p.rotations[i] for p, i in zip(pieces, index)]),
+                    np.concatenate([p.translations[i] for p, i in zip(pieces, index)]))
+    yaw = headings(joint_positions(frames), lib.roles).reshape(-1, 3)
+    return yaw[:, 0], yaw[:, 1:]
 
 
 def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarray, fps: float,

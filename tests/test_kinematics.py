@@ -23,3 +23,13 @@ def test_resampling_halfway_lies_between_frames(demo_library):
     mid = resample(motion, (np.arange(19) + 0.5) / motion.fps)
     pos, mpos = joint_positions(motion), joint_positions(mid)
     assert np.abs(mpos - 0.5 * (pos[:-1] + pos[1:])).max() < 0.01 * motion.skeleton.scale()
+
+
+def test_quaternion_products_and_rotations_agree_with_scipy():
+    from scipy.spatial.transform import Rotation
+    from core.motion.kinematics import quat_multiply, quat_rotate
+    a, b = Rotation.random(50, random_state=1), Rotation.random(50, random_state=2)
+    v = np.random.default_rng(3).standard_normal((50, 3))
+    ours = Rotation.from_quat(quat_multiply(a.as_quat(), b.as_quat()))
+    assert np.allclose((ours * (a * b).inv()).magnitude(), 0, atol=1e-12)
+    assert np.allclose(quat_rotate(a.as_quat(), v), a.apply(v), atol=1e-12)

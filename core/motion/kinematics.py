@@ -9,8 +9,32 @@ from scipy.spatial.transform import Rotation
 from .skeleton import Motion, Skeleton
 
 
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a b [..., 4] of quaternions (x, y, z, w), scipy's order: b applies first."""
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectors v [..., 3] rotated by unit quaternions q [..., 4] (x, y, z, w): v + w t + u x t, t = 2 u x v."""
+    ux, uy, uz, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    tx, ty, tz = 2 * (uy * vz - uz * vy), 2 * (uz * vx - ux * vz), 2 * (ux * vy - uy * vx)
+    return np.stack([vx + w * tx + uy * tz - uz * ty,
+                     vy + w * ty + uz * tx - ux * tz,
+                     vz + w * tz + ux * ty - uy * tx], axis=-1)
+
+
 def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
     """World rotations and positions of every joint.
+
+    Quaternion products run in numpy over all frames of one joint at a time
+    (scipy's Rotation costs more in its per-call checks than in the arithmetic
+    for the short clips the stitcher measures).
 
     Returns
     -------
@@ -19,18 +43,19 @@ def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
     """
     T, J = motion.n_frames, motion.skeleton.n_joints
     parents = motion.skeleton.parents
+    local = np.asarray(motion.rotations, float)
+    norm = np.linalg.norm(local, axis=-1, keepdims=True)
+    local = np.divide(local, norm, out=np.broadcast_to([0.0, 0.0, 0.0, 1.0], local.shape).copy(), where=norm > 0)
     quats = np.empty((T, J, 4))
     positions = np.empty((T, J, 3))
     for j in range(J):
-        local = Rotation.from_quat(motion.rotations[:, j])
         p = parents[j]
         if p < 0:
-            quats[:, j] = local.as_quat()
+            quats[:, j] = local[:, j]
             positions[:, j] = motion.translations[:, j]
         else:
-            parent = Rotation.from_quat(quats[:, p])
-            quats[:, j] = (parent * local).as_quat()
-            positions[:, j] = positions[:, p] + parent.apply(motion.translations[:, j])
+            quats[:, j] = quat_multiply(quats[:, p], local[:, j])
+            positions[:, j] = positions[:, p] + quat_rotate(quats[:, p], motion.translations[:, j])
     return Rotation.from_quat(quats.reshape(-1, 4)), positions
 
 
