@@ -21,6 +21,7 @@ runs beside it.
 """
 from __future__ import annotations
 
+import heapq
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -114,6 +115,7 @@ class Filler:
         node = (1 - self.beta) * self.music + self.stretch_weight * self.stretch
         self.node = np.where(self.fits, node, np.inf).astype(np.float32)
         self.relaxer = LayerRelaxer(self.graph, self.beta)
+        self._reverse: LayerRelaxer | None = None  # over the reversed graph, for the repetition search
         self._pin_edges: dict[tuple[str, int], np.ndarray] = {}
         empty = np.flatnonzero(self.fits.sum(axis=1) < 2)
         if len(empty):
@@ -156,21 +158,11 @@ class Filler:
         if key in self._runs:
             self._runs.move_to_end(key)
             return self._runs[key]
-        cost = self._node(a, banned) + (self.pin_edge("out", left) if left is not None else 0)
-        back = []
-        for q in range(a + 1, b):
-            node = self._node(q, banned)
-            best, arg = self.relaxer.relax(cost, needed=np.isfinite(node))
-            back.append(arg)
-            cost = best + node
-        if right is not None:
-            cost = cost + self.pin_edge("in", right)
+        tables = self._forward(a, b, left, banned)
+        cost = tables.forward(b - a - 1) + (self.pin_edge("in", right) if right is not None else 0)
         last = int(np.argmin(cost))
         best = float(cost[last])
-        path = [last]
-        for arg in reversed(back):
-            path.append(int(arg[path[-1]]))
-        path.reverse()
+        path = tables.back_from(b - 1, last).tolist() if np.isfinite(best) else []
         if not np.isfinite(best):
             raise LibraryError(f"no admissible sequence of segments fills bars {a}-{b - 1} between their pins")
         self._runs[key] = (path, best)
@@ -183,22 +175,25 @@ class Filler:
 
         The rule is kept by a best-first search over bans: the exact fill runs; its
         first break of the rule (in bar order) branches into one ban per bar that
-        could mend it (that segment excluded from that bar); each branch re-solves
-        only the runs holding banned bars, when it is the cheapest open one. The
-        first branch that keeps the rule is the exact optimum under it. Past the
-        budget, every remaining repeat of the cheapest
-        solved branch is banned at once and re-solved until none is left; the
-        benchmark measures the gap to brute force. The budget is REPEAT_SEARCH_WORK
-        edge steps of the dynamic programme, 8 to 2,000 re-solves.
+        could mend it (that segment excluded from that bar). A branch differs from
+        its parent by one banned (bar, segment), so its optimum is the parent's best
+        path through that bar by any other segment: with the parent's forward and
+        backward tables of the run holding the bar (one pass each way), every
+        branch costs one array minimum. The cheapest branch is expanded next; the
+        first that keeps the rule is the exact optimum under it. Past the budget
+        (REPEAT_SEARCH_WORK edge steps, 8 to 2,000 expansions), every remaining
+        repeat of the cheapest branch is banned at once and re-solved until none is
+        left; the benchmark measures the gap to brute force.
         """
         pins = dict(pins or {})
         K = self.n_bars
         for q, m in pins.items():
             if not 0 <= q < K:
                 raise LibraryError(f"pin on bar {q}: the song has bars 0-{K - 1}")
-        source = self._source_order()
         pinned = set(pins)
-        rule = (source, self.repeat_window, self.repeat_run)
+        rule = (self._source_order(), self.repeat_window, self.repeat_run)
+        runs = self._free_runs(pins)
+        run_of = {q: r for r in runs for q in range(r[0], r[1])}
 
         def bannable(banned, q, m):
             return m not in banned.get(q, ()) and len(banned.get(q, ())) < int(self.fits[q].sum()) - 1
@@ -208,51 +203,83 @@ class Filler:
             trial.setdefault(q, set()).add(m)
             return trial
 
-        def solved(banned):
-            try:
-                segments = self._solve_pinned(pins, banned)
-            except LibraryError:
-                return None  # no admissible sequence with these bans
-            return self.plan_of(segments, pinned).total_cost, segments
+        def key_of(banned):
+            return frozenset((q, m) for q, ms in banned.items() for m in ms)
 
-        # lazy best-first: a ban set waits with its parent's cost (a lower bound: bans only
-        # raise the cost) and is solved when it is the cheapest; a solved set that keeps the
-        # rule and is no dearer than every waiting bound is optimal under the rule
-        root = solved({})
-        if root is None:
-            raise LibraryError("no admissible sequence of segments fills the song between its pins")
-        frontier = [(root[0], True, {}, root[1])]  # (cost or bound, solved?, bans, segments)
-        spent = 1
-        best = frontier[0]
-        budget = int(np.clip(REPEAT_SEARCH_WORK / (K * self.relaxer.n_edges), 8, 2000))
-        while frontier and spent < budget:
-            i = min(range(len(frontier)), key=lambda k: (frontier[k][0], not frontier[k][1]))
-            cost, done, banned, segments = frontier.pop(i)
-            if not done:
-                result = solved(banned)
-                spent += 1
-                if result is not None:
-                    frontier.append((result[0], True, banned, result[1]))
-                continue
-            best = (cost, done, banned, segments)
+        try:
+            segments = self._solve_pinned(pins, {})
+        except LibraryError:
+            raise LibraryError("no admissible sequence of segments fills the song between its pins") from None
+        heap = [(self.plan_of(segments, pinned).total_cost, 0, {}, segments)]
+        seen = {key_of({})}
+        budget = int(np.clip(REPEAT_SEARCH_WORK / (2 * K * self.relaxer.n_edges), 8, 2000))
+        for expansion in range(budget):
+            if not heap:
+                break
+            cost, _, banned, segments = heapq.heappop(heap)
             found = repetition_violation(segments, pinned, *rule, every_choice=True)
             if found is None:
                 return self.plan_of(segments, pinned)
-            frontier += [(cost, False, with_ban(banned, q, m), None) for q, m in found if bannable(banned, q, m)]
-        # out of budget: from the cheapest solved set, ban every later repeat at once and re-solve
-        solved_sets = [n for n in frontier if n[1]] or [best]
-        cost, _, banned, segments = min(solved_sets, key=lambda n: n[0])
+            tables = {}
+            for q, m in found:
+                child = with_ban(banned, q, m)
+                if not bannable(banned, q, m) or key_of(child) in seen:
+                    continue
+                seen.add(key_of(child))
+                run = run_of[q]
+                if run not in tables:
+                    tables[run] = self._run_tables(*run, banned)
+                path = tables[run].best_avoiding(q, m)
+                if path is None:
+                    continue  # no admissible sequence with these bans
+                trial = segments.copy()
+                trial[run[0]:run[1]] = path
+                heapq.heappush(heap, (self.plan_of(trial, pinned).total_cost, len(seen), child, trial))
+        # out of budget (or out of branches): from the cheapest branch, ban every later repeat at once
+        # and re-solve
+        if heap:
+            cost, _, banned, segments = heap[0]
         for _ in range(K):
             breaks = [(q, m) for q, m in repetition_breaks(segments, pinned, *rule) if bannable(banned, q, m)]
             if not breaks:
                 break
             for q, m in breaks:
                 banned = with_ban(banned, q, m)
-            result = solved(banned)
-            if result is None:
+            try:
+                segments = self._solve_pinned(pins, banned)
+            except LibraryError:
                 break
-            cost, segments = result
         return self.plan_of(segments, pinned)
+
+    def _free_runs(self, pins: dict[int, int]) -> list[tuple[int, int, int | None, int | None]]:
+        """(first bar, end bar, pinned segment before, after) of each run of free bars."""
+        K = self.n_bars
+        bounds = [-1] + sorted(pins) + [K]
+        return [(lo + 1, hi, pins.get(lo), pins.get(hi)) for lo, hi in zip(bounds[:-1], bounds[1:]) if hi - lo > 1]
+
+    def _forward(self, a: int, b: int, left: int | None, banned: dict[int, set[int]]) -> "RunTables":
+        """The forward pass of the dynamic programme over free bars a..b-1 under ``banned``."""
+        banned = {q: m for q, m in banned.items() if a <= q < b and m}
+        nodes = np.stack([self._node(q, banned) for q in range(a, b)])
+        arrive = np.empty_like(nodes)
+        arrive[0] = self.pin_edge("out", left) if left is not None else 0
+        for i in range(1, len(nodes)):
+            arrive[i] = self.relaxer.relax(arrive[i - 1] + nodes[i - 1], needed=np.isfinite(nodes[i]))
+        return RunTables(a, nodes, arrive, self.relaxer)
+
+    def _run_tables(self, a: int, b: int, left: int | None, right: int | None,
+                    banned: dict[int, set[int]]) -> "RunTables":
+        """Forward and backward dynamic-programme tables of free bars a..b-1 under ``banned``."""
+        tables = self._forward(a, b, left, banned)
+        if self._reverse is None:
+            self._reverse = LayerRelaxer(self.graph.reversed(), self.beta)
+        nodes = tables.nodes
+        leave = np.empty_like(nodes)
+        leave[-1] = self.pin_edge("in", right) if right is not None else 0
+        for i in range(len(nodes) - 2, -1, -1):
+            leave[i] = self._reverse.relax(nodes[i + 1] + leave[i + 1], needed=np.isfinite(nodes[i]))
+        tables.leave, tables.reverse = leave, self._reverse
+        return tables
 
     def _source_order(self) -> np.ndarray:
         """[M, 2] (dance, bar) of each segment: consecutive bars of one dance follow each other."""
@@ -291,6 +318,51 @@ class Filler:
                                float(music[q]), float(stretch[q]), float(self.factor[q, segments[q]]))
                      for q in bars], total)
 
+
+@dataclass
+class RunTables:
+    """The dynamic programme of one run of free bars, forward and (for the repetition search) backward.
+
+    nodes [n, M] : node cost of each segment at each bar of the run
+    arrive [n, M] : least cost of reaching segment B at bar i, before its node cost
+    leave [n, M] : least cost of the rest of the run after bar i from segment B (backward tables only)
+    Paths are recovered one bar at a time by the relaxers (``LayerRelaxer.predecessor``).
+    """
+
+    first: int
+    nodes: np.ndarray
+    arrive: np.ndarray
+    relaxer: LayerRelaxer
+    leave: np.ndarray | None = None
+    reverse: LayerRelaxer | None = None
+
+    def forward(self, i: int) -> np.ndarray:
+        """[M] least cost of the run's bars up to and including bar i, ending in each segment."""
+        return self.arrive[i] + self.nodes[i]
+
+    def back_from(self, bar: int, segment: int) -> np.ndarray:
+        """[bar - first + 1] the cheapest path of the run's bars up to ``bar`` ending in ``segment``."""
+        i = bar - self.first
+        path = np.empty(i + 1, int)
+        path[i] = segment
+        for j in range(i, 0, -1):
+            path[j - 1] = self.relaxer.predecessor(self.forward(j - 1), path[j], self.arrive[j, path[j]])
+        return path
+
+    def best_avoiding(self, bar: int, segment: int) -> np.ndarray | None:
+        """The run's cheapest path that does not put ``segment`` on ``bar`` (None if there is none)."""
+        i = bar - self.first
+        through = self.forward(i) + self.leave[i]
+        through[segment] = np.inf
+        b = int(np.argmin(through))
+        if not np.isfinite(through[b]):
+            return None
+        n = len(self.nodes)
+        path = np.empty(n, int)
+        path[:i + 1] = self.back_from(bar, b)
+        for j in range(i, n - 1):
+            path[j + 1] = self.reverse.predecessor(self.nodes[j + 1] + self.leave[j + 1], path[j], self.leave[j, path[j]])
+        return path
 
 def repetition_breaks(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,
                       run: int) -> list[tuple[int, int]]:

@@ -73,6 +73,19 @@ class MatrixCosts:
         return self.C[rows][:, cols]
 
 
+class ReversedCosts:
+    """C_connect with its ends swapped: C'(A, B) = C(B, A), for dynamic programmes run backwards."""
+
+    def __init__(self, costs) -> None:
+        self.costs = costs
+
+    def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.costs.pairs(b, a)
+
+    def block(self, rows: np.ndarray | slice, cols: np.ndarray | slice) -> np.ndarray:
+        return self.costs.block(cols, rows).T
+
+
 @dataclass
 class TransitionGraph:
     """The k cheapest joins out of and into every segment.
@@ -87,7 +100,7 @@ class TransitionGraph:
     succ_cost: np.ndarray
     pred: np.ndarray
     pred_cost: np.ndarray
-    costs: FeatureCosts | MatrixCosts = field(repr=False)
+    costs: FeatureCosts | MatrixCosts | ReversedCosts = field(repr=False)
     complete: bool = False
 
     @property
@@ -97,6 +110,11 @@ class TransitionGraph:
     @property
     def k(self) -> int:
         return self.succ.shape[1]
+
+    def reversed(self) -> "TransitionGraph":
+        """The graph of every join run backwards (successors become predecessors)."""
+        return TransitionGraph(self.pred, self.pred_cost, self.succ, self.succ_cost, ReversedCosts(self.costs),
+                               self.complete)
 
     def row(self, a: int) -> np.ndarray:
         """C_connect [M] out of segment a into every segment (exact)."""
@@ -217,9 +235,9 @@ def library_graph(lib, progress: Callable[[float, str], None] | None = None,
 class LayerRelaxer:
     """One exact step of the layered dynamic programme over a transition graph, for one beta.
 
-    ``relax(cost)`` returns best [M] = min_A cost[A] + w(A, B) and the minimising A
-    [M], with w = beta C_connect in float32 (inf on A = B), exactly as the dense
-    programme finds them. ``fallbacks`` counts the (layer, B) steps the bound did
+    ``relax(cost)`` returns best [M] = min_A cost[A] + w(A, B), with w = beta
+    C_connect in float32 (inf on A = B), exactly as the dense programme finds it;
+    ``predecessor`` the minimising A of one B. ``fallbacks`` counts the (layer, B) steps the bound did
     not prove; ``layers`` and ``fallback_layers`` count relaxations and those with
     any fall-back.
     """
@@ -242,6 +260,7 @@ class LayerRelaxer:
         self.src, self.dst = src[first], dst[first]
         self.weight = (self.beta * cost[first]).astype(np.float32)
         self.starts = np.searchsorted(self.dst, np.arange(M))
+        self._buffer = np.empty(len(self.src), np.float32)
         self.columns = ColumnCache(g, self.beta)
         if g.complete:
             self.floor_in = self.floor_out = None
@@ -266,35 +285,41 @@ class LayerRelaxer:
         above = np.where(self.split < len(c), high[np.minimum(self.split, len(c) - 1)], np.inf)
         return np.minimum(below, above)
 
-    def relax(self, cost: np.ndarray, needed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """best [M] and arg [M] for the layer costs ``cost`` [M]; with ``needed`` [M] bool, only those
-        entries are exact (the others are the listed minimum, an upper bound: e.g. segments the next
-        bar cannot use)."""
+    def relax(self, cost: np.ndarray, needed: np.ndarray | None = None) -> np.ndarray:
+        """best [M] = min_A cost[A] + w(A, B) for the layer costs ``cost`` [M]; with ``needed`` [M]
+        bool, only those entries are exact (the others are the listed minimum, an upper bound: e.g.
+        segments the next bar cannot use). ``predecessor`` recovers the minimising A of one B."""
         cost = np.asarray(cost, np.float32)
-        vals = cost[self.src] + self.weight
-        best, first = group_min(vals, self.starts, self.dst)
-        arg = self.src[first].astype(np.int64)
+        vals = np.take(cost, self.src, out=self._buffer)
+        vals += self.weight
+        best = np.minimum.reduceat(vals, self.starts)
         self.layers += 1
         if self.floor_in is None:
-            return best, arg
-        bound = self.unlisted_bound(cost)
-        unproved = best > bound
+            return best
+        unproved = best > self.unlisted_bound(cost)
         open_ = np.flatnonzero(unproved if needed is None else unproved & needed)
         if len(open_):
             self.fallbacks += len(open_)
             self.fallback_layers += 1
-            self._exact(cost, open_, best, arg)
-        return best, arg
+            self._exact(cost, open_, best)
+        return best
 
-    def _exact(self, cost: np.ndarray, targets: np.ndarray, best: np.ndarray, arg: np.ndarray) -> None:
-        """best/arg at ``targets`` over every A, from their exact columns."""
+    def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
+        """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): a listed one when
+        the listed minimum reached it, else from b's exact column."""
+        edges = slice(self.starts[b], self.starts[b + 1] if b + 1 < len(self.starts) else len(self.src))
+        vals = cost[self.src[edges]] + self.weight[edges]
+        i = int(np.argmin(vals))
+        if vals[i] <= best:
+            return int(self.src[edges][i])
+        return int(np.argmin(cost + self.columns.get(np.array([b]))[0]))
+
+    def _exact(self, cost: np.ndarray, targets: np.ndarray, best: np.ndarray) -> None:
+        """best at ``targets`` over every A, from their exact columns."""
         step = max(1, self.columns.capacity // 2)
         for c0 in range(0, len(targets), step):
             chunk = targets[c0:c0 + step]
-            total = cost[None, :] + self.columns.get(chunk)
-            a = np.argmin(total, axis=1)
-            best[chunk] = total[np.arange(len(chunk)), a]
-            arg[chunk] = a
+            best[chunk] = (cost[None, :] + self.columns.get(chunk)).min(axis=1)
 
 
 class ColumnCache:
@@ -328,13 +353,3 @@ class ColumnCache:
             self.slot_of[missing] = slots
             self.computed += len(missing)
         return self.store[self.slot_of[cols]]
-
-
-def group_min(vals: np.ndarray, starts: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum [G] and the position of its first occurrence [G] of each run of ``vals`` [n].
-
-    starts : [G] where each run begins (increasing); group : [n] each element's run id, sorted
-    """
-    low = np.minimum.reduceat(vals, starts)
-    hit = np.flatnonzero(vals == low[group])
-    return low, hit[np.r_[True, group[hit[1:]] != group[hit[:-1]]]]

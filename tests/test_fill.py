@@ -121,3 +121,20 @@ def test_music_cost_is_equation_7(demo_library):
         assert c.music == pytest.approx(abs(climax[q] - demo_library.features.climax[c.segment]))
     m = 33
     assert f.music[1, m] == pytest.approx(abs(0.9 - demo_library.features.climax[m]))
+
+
+def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban():
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    lib = random_library(200, seed=11)
+    rng = np.random.default_rng(12)
+    f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=6))
+    path, _ = f._solve_run(0, 7, None, 3, {})
+    tables = f._run_tables(0, 7, None, 3, {})
+    for q in (0, 3, 6):
+        branch = tables.best_avoiding(q, path[q])
+        again, cost = f._solve_run(0, 7, None, 3, {q: {path[q]}})
+        assert branch[q] != path[q]
+        segments = np.r_[branch, 3, np.zeros(4, int)]
+        expected = np.r_[again, 3, np.zeros(4, int)]
+        assert f.plan_of(segments).total_cost == pytest.approx(f.plan_of(expected).total_cost, rel=1e-6)

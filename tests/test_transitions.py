@@ -48,10 +48,11 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
     for trial in range(4):
         cost = (rng.random(250) * spread).astype(np.float32)
         cost[rng.random(250) < 0.2] = np.inf  # segments that do not fit the bar
-        best, arg = relaxer.relax(cost)
+        best = relaxer.relax(cost)
         total = cost[:, None] + W
         assert np.array_equal(best, total.min(axis=0))
-        assert np.array_equal(total[arg, np.arange(250)], best)  # the predecessor reaches that minimum
+        for b in rng.choice(250, 20, replace=False):
+            assert total[relaxer.predecessor(cost, b, best[b]), b] == best[b]  # the predecessor reaches it
     assert relaxer.layers == 4
 
 
@@ -59,7 +60,7 @@ def test_the_fall_back_completes_the_steps_the_bound_leaves_open():
     f = random_library(250, seed=3).features
     relaxer = LayerRelaxer(build_graph(f, k=2), beta=0.5)
     cost = (np.random.default_rng(1).random(250) * 30).astype(np.float32)
-    best, _ = relaxer.relax(cost)
+    best = relaxer.relax(cost)
     assert relaxer.fallbacks > 50 and relaxer.columns.computed == relaxer.fallbacks
     assert np.array_equal(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0))
     relaxer.relax(cost)
@@ -72,7 +73,7 @@ def test_a_step_asked_for_some_segments_is_exact_there_and_an_upper_bound_elsewh
     rng = np.random.default_rng(2)
     cost = (rng.random(250) * 30).astype(np.float32)
     needed = rng.random(250) < 0.3
-    best, _ = relaxer.relax(cost, needed)
+    best = relaxer.relax(cost, needed)
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
     assert np.array_equal(best[needed], exact[needed]) and (best >= exact).all()
     assert relaxer.fallbacks <= needed.sum()
