@@ -36,8 +36,9 @@ from . import cache
 from .errors import Cancelled
 from .connect import connect_cost_matrix, connect_cost_pairs
 
-GRAPH_VERSION = b"transitions-1"
-DEFAULT_K = 32
+GRAPH_VERSION = b"transitions-2"  # 2: successor lists as deep as predecessor lists
+DEFAULT_K = 32  # joins per segment in every layer step
+DEEP_K = 256  # predecessors kept for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 COLUMN_CACHE_BYTES = 256 << 20  # exact columns kept for the fall-back
 log = logging.getLogger("choreo")
@@ -88,18 +89,20 @@ class ReversedCosts:
 
 @dataclass
 class TransitionGraph:
-    """The k cheapest joins out of and into every segment.
+    """The cheapest joins out of and into every segment.
 
-    succ, succ_cost : [M, k] segments following A, cheapest first, and C_connect(A, succ)
-    pred, pred_cost : [M, k] segments preceding B, cheapest first, and C_connect(pred, B)
+    succ, succ_cost : [M, deep] segments following A, cheapest first, and C_connect(A, succ)
+    pred, pred_cost : [M, deep] segments preceding B, cheapest first, and C_connect(pred, B)
+    k : how many of them every layer step reads (the rest serve the steps those do not prove)
     costs : the exact C_connect of any join (``FeatureCosts`` or ``MatrixCosts``), for the fall-back
-    complete : every join is listed (k = M - 1), so no bound is needed
+    complete : every join is listed (deep = M - 1)
     """
 
     succ: np.ndarray
     succ_cost: np.ndarray
     pred: np.ndarray
     pred_cost: np.ndarray
+    k: int
     costs: FeatureCosts | MatrixCosts | ReversedCosts = field(repr=False)
     complete: bool = False
 
@@ -107,14 +110,10 @@ class TransitionGraph:
     def n_segments(self) -> int:
         return len(self.succ)
 
-    @property
-    def k(self) -> int:
-        return self.succ.shape[1]
-
     def reversed(self) -> "TransitionGraph":
         """The graph of every join run backwards (successors become predecessors)."""
-        return TransitionGraph(self.pred, self.pred_cost, self.succ, self.succ_cost, ReversedCosts(self.costs),
-                               self.complete)
+        return TransitionGraph(self.pred, self.pred_cost, self.succ, self.succ_cost, self.k,
+                               ReversedCosts(self.costs), self.complete)
 
     def row(self, a: int) -> np.ndarray:
         """C_connect [M] out of segment a into every segment (exact)."""
@@ -129,35 +128,35 @@ class TransitionGraph:
         return self.costs.pairs(np.asarray(a, int), np.asarray(b, int))
 
 
-def graph_from_matrix(C: np.ndarray, k: int = DEFAULT_K) -> TransitionGraph:
+def graph_from_matrix(C: np.ndarray, k: int = DEFAULT_K, deep: int = DEEP_K) -> TransitionGraph:
     """The graph of a dense C_connect [M, M] (small libraries, and tests that set costs by hand)."""
     C = np.asarray(C, np.float32)
     M = len(C)
-    k = min(k, M - 1)
+    k, deep = min(k, M - 1), min(max(deep, k), M - 1)
     off = C.copy()
     np.fill_diagonal(off, np.inf)
-    succ = np.argsort(off, axis=1, kind="stable")[:, :k]
-    pred = np.argsort(off, axis=0, kind="stable")[:k].T
+    succ = np.argsort(off, axis=1, kind="stable")[:, :deep]
+    pred = np.argsort(off, axis=0, kind="stable")[:deep].T
     return TransitionGraph(succ.astype(np.int32), np.take_along_axis(off, succ, 1), pred.astype(np.int32),
-                           np.take_along_axis(off.T, pred, 1), MatrixCosts(C), complete=k == M - 1)
+                           np.take_along_axis(off.T, pred, 1), k, MatrixCosts(C), complete=deep == M - 1)
 
 
-def build_graph(f, k: int = DEFAULT_K, progress: Callable[[float, str], None] | None = None,
+def build_graph(f, k: int = DEFAULT_K, deep: int = DEEP_K, progress: Callable[[float, str], None] | None = None,
                 cancelled: Callable[[], bool] | None = None, workers: int | None = None) -> TransitionGraph:
     """The transition graph of library features ``f`` (``core.library.SegmentFeatures``).
 
     C_connect is computed in blocks of ROWS_PER_BLOCK rows, never whole; each
-    block gives its rows' successors directly and is merged into the running k
-    best predecessors of every column. Blocks run on ``workers`` threads (all
+    block gives its rows' successors directly and is merged into the running
+    ``deep`` best predecessors of every column. Blocks run on ``workers`` threads (all
     cores by default: numpy releases the interpreter lock in its array loops).
     """
     M = len(f.duration)
-    k = min(k, M - 1)
+    k, deep = min(k, M - 1), min(max(deep, k), M - 1)
     starts = list(range(0, M, ROWS_PER_BLOCK))
-    succ = np.empty((M, k), np.int32)
-    succ_cost = np.empty((M, k), np.float32)
-    pred = np.zeros((k, M), np.int32)
-    pred_cost = np.full((k, M), np.inf, np.float32)
+    succ = np.empty((M, deep), np.int32)
+    succ_cost = np.empty((M, deep), np.float32)
+    pred = np.zeros((deep, M), np.int32)
+    pred_cost = np.full((deep, M), np.inf, np.float32)
 
     costs = FeatureCosts(f)
 
@@ -181,42 +180,43 @@ def build_graph(f, k: int = DEFAULT_K, progress: Callable[[float, str], None] | 
                 raise Cancelled("building the transition graph was cancelled")
             n = len(C)
             rows = slice(a0, a0 + n)
-            part = np.argpartition(C, k - 1, axis=1)[:, :k]
+            part = np.argpartition(C, deep - 1, axis=1)[:, :deep]
             cost = np.take_along_axis(C, part, 1)
             order = np.argsort(cost, axis=1, kind="stable")
             succ[rows] = np.take_along_axis(part, order, 1)
             succ_cost[rows] = np.take_along_axis(cost, order, 1)
             stack = np.concatenate([pred_cost, C])
             srcs = np.concatenate([pred, np.broadcast_to(np.arange(a0, a0 + n, dtype=np.int32)[:, None], (n, M))])
-            keep = np.argpartition(stack, k - 1, axis=0)[:k]
+            keep = np.argpartition(stack, deep - 1, axis=0)[:deep]
             pred_cost = np.take_along_axis(stack, keep, 0)
             pred = np.take_along_axis(srcs, keep, 0)
             report((done + 1) / len(starts), f"transitions: {min(a0 + n, M):,} of {M:,} segments")
     order = np.argsort(pred_cost, axis=0, kind="stable")
     pred = np.take_along_axis(pred, order, 0).T.copy()
     pred_cost = np.take_along_axis(pred_cost, order, 0).T.copy()
-    return TransitionGraph(succ, succ_cost, pred, pred_cost, costs, complete=k == M - 1)
+    return TransitionGraph(succ, succ_cost, pred, pred_cost, k, costs, complete=deep == M - 1)
 
 
-def graph_key(f, k: int) -> str:
-    """The cache key of a library's graph: its join features and k."""
-    parts = [GRAPH_VERSION, str(k).encode()]
+def graph_key(f, k: int, deep: int) -> str:
+    """The cache key of a library's graph: its join features and list lengths."""
+    parts = [GRAPH_VERSION, f"{k} {deep}".encode()]
     parts += [np.ascontiguousarray(a, np.float64).tobytes() for a in (f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)]
     return cache.content_key(*parts)
 
 
-def cached_graph(f, k: int = DEFAULT_K, progress: Callable[[float, str], None] | None = None,
+def cached_graph(f, k: int = DEFAULT_K, deep: int = DEEP_K, progress: Callable[[float, str], None] | None = None,
                  cancelled: Callable[[], bool] | None = None) -> TransitionGraph:
     """``build_graph`` through the content-keyed cache (a changed library has another key)."""
     M = len(f.duration)
-    key = graph_key(f, min(k, M - 1))
+    k, deep = min(k, M - 1), min(max(deep, k), M - 1)
+    key = graph_key(f, k, deep)
     arrays = cache.load_arrays("transitions", key)
     names = ("succ", "succ_cost", "pred", "pred_cost")
     if arrays is not None:
-        if all(n in arrays and arrays[n].shape == (M, min(k, M - 1)) for n in names):
-            return TransitionGraph(*(arrays[n] for n in names), FeatureCosts(f), complete=k >= M - 1)
+        if all(n in arrays and arrays[n].shape == (M, deep) for n in names):
+            return TransitionGraph(*(arrays[n] for n in names), k, FeatureCosts(f), complete=deep == M - 1)
         log.warning("the cached transition graph %s is damaged; computing it again", key[:12])
-    graph = build_graph(f, k, progress, cancelled)
+    graph = build_graph(f, k, deep, progress, cancelled)
     cache.save_arrays("transitions", key, {n: getattr(graph, n) for n in names})
     return graph
 
@@ -237,53 +237,66 @@ class LayerRelaxer:
 
     ``relax(cost)`` returns best [M] = min_A cost[A] + w(A, B), with w = beta
     C_connect in float32 (inf on A = B), exactly as the dense programme finds it;
-    ``predecessor`` the minimising A of one B. ``fallbacks`` counts the (layer, B) steps the bound did
-    not prove; ``layers`` and ``fallback_layers`` count relaxations and those with
-    any fall-back.
+    ``predecessor`` the minimising A of one B. A step runs in three stages, each
+    only for the segments the one before left unproved: the k listed joins of
+    every segment (and the bound over the others), B's deeper predecessor list
+    (and the bound beyond it), B's exact column. ``deep`` and ``fallbacks`` count
+    the (layer, B) steps that needed the second and the third stage; ``layers``
+    and ``fallback_layers`` the steps and those with any exact column.
     """
 
     graph: TransitionGraph
     beta: float
+    deep: int = 0
     fallbacks: int = 0
     layers: int = 0
     fallback_layers: int = 0
 
     def __post_init__(self) -> None:
         g = self.graph
-        M, k = g.pred.shape
-        # in-edges of B: its predecessors and the A listing B as a successor, once each, grouped by B
-        src = np.concatenate([g.pred.ravel(), np.repeat(np.arange(M, dtype=np.int32), k)])
-        dst = np.concatenate([np.repeat(np.arange(M, dtype=np.int32), k), g.succ.ravel()])
-        cost = np.concatenate([g.pred_cost.ravel(), g.succ_cost.ravel()])
+        M, k = g.n_segments, g.k
+        # in-edges of B: its k predecessors and the A listing B as a successor, once each, grouped by B
+        src = np.concatenate([g.pred[:, :k].ravel(), np.repeat(np.arange(M, dtype=np.int32), k)])
+        dst = np.concatenate([np.repeat(np.arange(M, dtype=np.int32), k), g.succ[:, :k].ravel()])
+        cost = np.concatenate([g.pred_cost[:, :k].ravel(), g.succ_cost[:, :k].ravel()])
         edge_id = dst.astype(np.int64) * M + src
         _, first = np.unique(edge_id, return_index=True)  # sorted by B, then A
         self.src, self.dst = src[first], dst[first]
         self.weight = (self.beta * cost[first]).astype(np.float32)
-        self.starts = np.searchsorted(self.dst, np.arange(M))
+        self.starts = np.append(np.searchsorted(self.dst, np.arange(M)), len(self.src))
+        self.deep_weight = (self.beta * g.pred_cost).astype(np.float32)
         self._buffer = np.empty(len(self.src), np.float32)
         self.columns = ColumnCache(g, self.beta)
-        if g.complete:
-            self.floor_in = self.floor_out = None
-            return
-        self.floor_in = (self.beta * g.pred_cost[:, -1]).astype(np.float32)
-        floor_out = (self.beta * g.succ_cost[:, -1]).astype(np.float32)
+        floor_out = (self.beta * g.succ_cost[:, k - 1]).astype(np.float32)
         self.by_floor_out = np.argsort(floor_out, kind="stable")
         self.floor_out_sorted = floor_out[self.by_floor_out]
-        # A with floor_out(A) <= floor_in(B) are bounded by floor_in(B), the others by their own floor
+        # floors of the joins into B left out of its lists (inf: none is left out)
+        self.floor_in = self.deep_weight[:, k - 1] if k < M - 1 else np.full(M, np.inf, np.float32)
+        self.floor_deep = self.deep_weight[:, -1] if not g.complete else np.full(M, np.inf, np.float32)
+        # A with floor_out(A) <= floor(B) are bounded by floor(B), the others by their own floor
         self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
+        self.split_deep = np.searchsorted(self.floor_out_sorted, self.floor_deep, side="right")
 
     @property
     def n_edges(self) -> int:
         return len(self.src)
 
-    def unlisted_bound(self, cost: np.ndarray) -> np.ndarray:
-        """[M] a lower bound on cost[A] + w(A, B) over every join (A, B) the graph does not list."""
-        c = cost[self.by_floor_out]
-        low = np.minimum.accumulate(c)  # min cost over A sorted below the split
-        high = np.minimum.accumulate((c + self.floor_out_sorted)[::-1])[::-1]  # over A above it
-        below = np.where(self.split > 0, low[np.maximum(self.split - 1, 0)] + self.floor_in, np.inf)
-        above = np.where(self.split < len(c), high[np.minimum(self.split, len(c) - 1)], np.inf)
+    def _bound(self, sorted_cost: tuple[np.ndarray, np.ndarray], split: np.ndarray, floor: np.ndarray) -> np.ndarray:
+        """A lower bound on cost[A] + w(A, B) over the joins (A, B) whose w >= max(floor(B), floor_out(A))."""
+        low, high = sorted_cost
+        below = np.where(split > 0, low[np.maximum(split - 1, 0)] + floor, np.inf)
+        above = np.where(split < len(low), high[np.minimum(split, len(low) - 1)], np.inf)
         return np.minimum(below, above)
+
+    def unlisted_bound(self, cost: np.ndarray) -> np.ndarray:
+        """[M] a lower bound on cost[A] + w(A, B) over every join (A, B) the k lists leave out."""
+        return self._bound(self._sorted(cost), self.split, self.floor_in)
+
+    def _sorted(self, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = cost[self.by_floor_out]
+        low = np.minimum.accumulate(c)  # min cost over A sorted below a split
+        high = np.minimum.accumulate((c + self.floor_out_sorted)[::-1])[::-1]  # over A above it
+        return low, high
 
     def relax(self, cost: np.ndarray, needed: np.ndarray | None = None) -> np.ndarray:
         """best [M] = min_A cost[A] + w(A, B) for the layer costs ``cost`` [M]; with ``needed`` [M]
@@ -292,12 +305,17 @@ class LayerRelaxer:
         cost = np.asarray(cost, np.float32)
         vals = np.take(cost, self.src, out=self._buffer)
         vals += self.weight
-        best = np.minimum.reduceat(vals, self.starts)
+        best = np.minimum.reduceat(vals, self.starts[:-1])
         self.layers += 1
-        if self.floor_in is None:
-            return best
-        unproved = best > self.unlisted_bound(cost)
+        sorted_cost = self._sorted(cost)
+        unproved = best > self._bound(sorted_cost, self.split, self.floor_in)
         open_ = np.flatnonzero(unproved if needed is None else unproved & needed)
+        if not len(open_):
+            return best
+        self.deep += len(open_)
+        deep = (cost[self.graph.pred[open_]] + self.deep_weight[open_]).min(axis=1)
+        best[open_] = np.minimum(best[open_], deep)
+        open_ = open_[best[open_] > self._bound(sorted_cost, self.split_deep[open_], self.floor_deep[open_])]
         if len(open_):
             self.fallbacks += len(open_)
             self.fallback_layers += 1
@@ -305,13 +323,17 @@ class LayerRelaxer:
         return best
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
-        """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): a listed one when
-        the listed minimum reached it, else from b's exact column."""
-        edges = slice(self.starts[b], self.starts[b + 1] if b + 1 < len(self.starts) else len(self.src))
+        """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's listed
+        joins when they reach it, else its deeper list, else its exact column."""
+        edges = slice(self.starts[b], self.starts[b + 1])
         vals = cost[self.src[edges]] + self.weight[edges]
         i = int(np.argmin(vals))
         if vals[i] <= best:
             return int(self.src[edges][i])
+        vals = cost[self.graph.pred[b]] + self.deep_weight[b]
+        i = int(np.argmin(vals))
+        if vals[i] <= best:
+            return int(self.graph.pred[b, i])
         return int(np.argmin(cost + self.columns.get(np.array([b]))[0]))
 
     def _exact(self, cost: np.ndarray, targets: np.ndarray, best: np.ndarray) -> None:

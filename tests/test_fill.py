@@ -128,7 +128,7 @@ def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban(
     from resources.synthetic_library import random_library
     lib = random_library(200, seed=11)
     rng = np.random.default_rng(12)
-    f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=6))
+    f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=6, deep=12))
     path, _ = f._solve_run(0, 7, None, 3, {})
     tables = f._run_tables(0, 7, None, 3, {})
     for q in (0, 3, 6):

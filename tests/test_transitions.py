@@ -21,9 +21,9 @@ def dense(f):
 def test_the_graph_lists_each_segments_k_cheapest_joins(structured):
     f = random_library(300, seed=1, structured=structured).features
     C = dense(f)
-    g = build_graph(f, k=8, workers=2)
-    assert np.allclose(g.succ_cost, np.sort(C, axis=1)[:, :8], rtol=1e-6)
-    assert np.allclose(g.pred_cost, np.sort(C, axis=0)[:8].T, rtol=1e-6)
+    g = build_graph(f, k=8, deep=20, workers=2)
+    assert g.k == 8 and np.allclose(g.succ_cost, np.sort(C, axis=1)[:, :20], rtol=1e-6)
+    assert np.allclose(g.pred_cost, np.sort(C, axis=0)[:20].T, rtol=1e-6)
     rows = np.arange(300)[:, None]
     assert np.array_equal(C[rows, g.succ], g.succ_cost) and np.array_equal(C[g.pred, rows], g.pred_cost)
     assert not (g.succ == rows).any() and not (g.pred == rows).any()  # never a join into itself
@@ -31,7 +31,7 @@ def test_the_graph_lists_each_segments_k_cheapest_joins(structured):
 
 def test_one_worker_and_two_build_the_same_graph():
     f = random_library(400, seed=2).features
-    a, b = build_graph(f, k=6, workers=1), build_graph(f, k=6, workers=2)
+    a, b = build_graph(f, k=6, deep=9, workers=1), build_graph(f, k=6, deep=9, workers=2)
     assert np.array_equal(a.succ_cost, b.succ_cost) and np.array_equal(a.pred_cost, b.pred_cost)
 
 
@@ -42,7 +42,7 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
     exact fall-back does most of the work."""
     f = random_library(250, seed=3).features
     C = dense(f)
-    relaxer = LayerRelaxer(build_graph(f, k=k), beta=0.5)
+    relaxer = LayerRelaxer(build_graph(f, k=k, deep=2 * k), beta=0.5)
     W = (0.5 * C).astype(np.float32)
     rng = np.random.default_rng(k)
     for trial in range(4):
@@ -58,7 +58,7 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
 
 def test_the_fall_back_completes_the_steps_the_bound_leaves_open():
     f = random_library(250, seed=3).features
-    relaxer = LayerRelaxer(build_graph(f, k=2), beta=0.5)
+    relaxer = LayerRelaxer(build_graph(f, k=2, deep=4), beta=0.5)
     cost = (np.random.default_rng(1).random(250) * 30).astype(np.float32)
     best = relaxer.relax(cost)
     assert relaxer.fallbacks > 50 and relaxer.columns.computed == relaxer.fallbacks
@@ -69,7 +69,7 @@ def test_the_fall_back_completes_the_steps_the_bound_leaves_open():
 
 def test_a_step_asked_for_some_segments_is_exact_there_and_an_upper_bound_elsewhere():
     f = random_library(250, seed=3).features
-    relaxer = LayerRelaxer(build_graph(f, k=2), beta=0.5)
+    relaxer = LayerRelaxer(build_graph(f, k=2, deep=4), beta=0.5)
     rng = np.random.default_rng(2)
     cost = (rng.random(250) * 30).astype(np.float32)
     needed = rng.random(250) < 0.3
@@ -82,7 +82,7 @@ def test_a_step_asked_for_some_segments_is_exact_there_and_an_upper_bound_elsewh
 def test_the_bound_proves_most_steps_when_joins_are_sharp():
     """Costs that vary little against the joins: the listed joins decide, no fall-back is needed."""
     f = random_library(500, seed=4).features
-    relaxer = LayerRelaxer(build_graph(f, k=32), beta=0.5)
+    relaxer = LayerRelaxer(build_graph(f, k=32, deep=64), beta=0.5)
     relaxer.relax(np.random.default_rng(0).random(500).astype(np.float32) * 0.01)
     assert relaxer.fallbacks < 0.05 * 500
 
@@ -93,7 +93,7 @@ def test_the_sparse_fill_finds_the_dense_programmes_cost(structured, pins):
     lib = random_library(600, seed=5, structured=structured)
     K = 30
     rng = np.random.default_rng(6)
-    f = Filler(lib, rng.random(K), np.full(K, 2.0), graph=build_graph(lib.features, k=12),
+    f = Filler(lib, rng.random(K), np.full(K, 2.0), graph=build_graph(lib.features, k=12, deep=24),
                repeat_window=1, repeat_run=0)
     plan = f.solve(pins)
     W = (f.beta * dense(lib.features)).astype(np.float32)
@@ -111,7 +111,7 @@ def test_the_sparse_fill_finds_the_dense_programmes_cost_on_a_real_library(demo_
     K = 24
     rng = np.random.default_rng(7)
     d = float(np.median(demo_library.features.duration))
-    f = Filler(demo_library, rng.random(K), np.full(K, d), graph=build_graph(demo_library.features, k=4),
+    f = Filler(demo_library, rng.random(K), np.full(K, d), graph=build_graph(demo_library.features, k=4, deep=8),
                repeat_window=1, repeat_run=0)
     plan = f.solve({5: 10})
     W = (f.beta * dense(demo_library.features)).astype(np.float32)
@@ -123,31 +123,32 @@ def test_the_sparse_fill_finds_the_dense_programmes_cost_on_a_real_library(demo_
 
 def test_a_graph_from_a_matrix_lists_its_cheapest_joins():
     C = np.array([[0, 3, 1, 2], [5, 0, 4, 6], [1, 1, 0, 9], [2, 8, 7, 0]], np.float32)
-    g = graph_from_matrix(C, k=2)
-    assert g.succ.tolist() == [[2, 3], [2, 0], [0, 1], [0, 2]]
+    g = graph_from_matrix(C, k=2, deep=2)
+    assert g.succ.tolist() == [[2, 3], [2, 0], [0, 1], [0, 2]] and g.k == 2
     assert g.pred.tolist() == [[2, 3], [2, 0], [0, 1], [0, 1]]
+    assert not g.complete and graph_from_matrix(C, k=2, deep=3).complete
     assert g.row(1).tolist() == [5, 0, 4, 6] and g.column(2).tolist() == [1, 4, 0, 7]
 
 
 def test_the_graph_is_cached_by_content_and_a_damaged_entry_is_rebuilt(caplog):
     f = random_library(200, seed=8).features
-    first = cached_graph(f, k=5)
+    first = cached_graph(f, k=5, deep=10)
     from core import cache
     from core.transitions import graph_key
-    key = graph_key(f, 5)
+    key = graph_key(f, 5, 10)
     assert cache.load_arrays("transitions", key) is not None
-    again = cached_graph(f, k=5)
+    again = cached_graph(f, k=5, deep=10)
     assert np.array_equal(first.pred, again.pred)
     cache.save_arrays("transitions", key, {"succ": first.succ[:3]})  # damaged: wrong shape, arrays missing
     with caplog.at_level(logging.WARNING, logger="choreo"):
-        rebuilt = cached_graph(f, k=5)
+        rebuilt = cached_graph(f, k=5, deep=10)
     assert "damaged" in caplog.text
     assert np.array_equal(rebuilt.succ, first.succ)
     other = random_library(200, seed=9).features  # another library, another key
-    assert graph_key(other, 5) != key
+    assert graph_key(other, 5, 10) != key
 
 
 def test_building_the_graph_can_be_cancelled():
     f = random_library(600, seed=10).features
     with pytest.raises(Cancelled):
-        build_graph(f, k=4, cancelled=lambda: True)
+        build_graph(f, k=4, deep=8, cancelled=lambda: True)
