@@ -228,7 +228,8 @@ class Filler:
                 seen.add(key_of(child))
                 run = run_of[q]
                 if run not in tables:
-                    tables[run] = self._run_tables(*run, banned)
+                    inside = [j for j, _ in found if run[0] <= j < run[1]]
+                    tables[run] = self._run_tables(*run, banned, min(inside), max(inside))
                 path = tables[run].best_avoiding(q, m)
                 if path is None:
                     continue  # no admissible sequence with these bans
@@ -257,26 +258,29 @@ class Filler:
         bounds = [-1] + sorted(pins) + [K]
         return [(lo + 1, hi, pins.get(lo), pins.get(hi)) for lo, hi in zip(bounds[:-1], bounds[1:]) if hi - lo > 1]
 
-    def _forward(self, a: int, b: int, left: int | None, banned: dict[int, set[int]]) -> "RunTables":
-        """The forward pass of the dynamic programme over free bars a..b-1 under ``banned``."""
+    def _forward(self, a: int, b: int, left: int | None, banned: dict[int, set[int]],
+                 until: int | None = None) -> "RunTables":
+        """The forward pass of the dynamic programme over free bars a..b-1 under ``banned``
+        (up to bar ``until`` only, when given)."""
         banned = {q: m for q, m in banned.items() if a <= q < b and m}
         nodes = np.stack([self._node(q, banned) for q in range(a, b)])
         arrive = np.empty_like(nodes)
         arrive[0] = self.pin_edge("out", left) if left is not None else 0
-        for i in range(1, len(nodes)):
+        for i in range(1, (b if until is None else until + 1) - a):
             arrive[i] = self.relaxer.relax(arrive[i - 1] + nodes[i - 1], needed=np.isfinite(nodes[i]))
         return RunTables(a, nodes, arrive, self.relaxer)
 
     def _run_tables(self, a: int, b: int, left: int | None, right: int | None,
-                    banned: dict[int, set[int]]) -> "RunTables":
-        """Forward and backward dynamic-programme tables of free bars a..b-1 under ``banned``."""
-        tables = self._forward(a, b, left, banned)
+                    banned: dict[int, set[int]], lo: int, hi: int) -> "RunTables":
+        """Dynamic-programme tables of free bars a..b-1 under ``banned`` for paths through bars
+        lo..hi: forward up to hi, backward down to lo (about one pass over the run in all)."""
+        tables = self._forward(a, b, left, banned, until=hi)
         if self._reverse is None:
             self._reverse = LayerRelaxer(self.graph.reversed(), self.beta)
         nodes = tables.nodes
         leave = np.empty_like(nodes)
         leave[-1] = self.pin_edge("in", right) if right is not None else 0
-        for i in range(len(nodes) - 2, -1, -1):
+        for i in range(len(nodes) - 2, lo - a - 1, -1):
             leave[i] = self._reverse.relax(nodes[i + 1] + leave[i + 1], needed=np.isfinite(nodes[i]))
         tables.leave, tables.reverse = leave, self._reverse
         return tables
@@ -326,7 +330,8 @@ class RunTables:
     nodes [n, M] : node cost of each segment at each bar of the run
     arrive [n, M] : least cost of reaching segment B at bar i, before its node cost
     leave [n, M] : least cost of the rest of the run after bar i from segment B (backward tables only)
-    Paths are recovered one bar at a time by the relaxers (``LayerRelaxer.predecessor``).
+    Paths are recovered one bar at a time by the relaxers (``LayerRelaxer.predecessor``). Tables
+    made for paths through some bars only are filled up to and from those bars.
     """
 
     first: int
