@@ -37,8 +37,8 @@ DEFAULT_STRETCH_WEIGHT = 0.2
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
 DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twice
-# the exact search under the repetition rule may spend about this many bar x graph-edge steps of
-# the dynamic programme (8 to 2,000 re-solves; about half a second at 2,000 segments on 2 cores)
+# the exact search under the repetition rule may spend about this many graph-edge steps of the
+# dynamic programme (2 to 2,000 passes over the song; about 0.2 s at 2,000 segments on 2 cores)
 REPEAT_SEARCH_WORK = 6e7
 
 
@@ -158,11 +158,11 @@ class Filler:
         if key in self._runs:
             self._runs.move_to_end(key)
             return self._runs[key]
-        tables = self._forward(a, b, left, banned)
-        cost = tables.forward(b - a - 1) + (self.pin_edge("in", right) if right is not None else 0)
+        tables, _ = self._new_tables(a, b, left, right, banned).extended(self, b, b - 1)
+        cost = tables.forward(b - a - 1) + tables.leave[-1]
         last = int(np.argmin(cost))
         best = float(cost[last])
-        path = tables.back_from(b - 1, last).tolist() if np.isfinite(best) else []
+        path = tables.back_from(b - 1, last, self.relaxer).tolist() if np.isfinite(best) else []
         if not np.isfinite(best):
             raise LibraryError(f"no admissible sequence of segments fills bars {a}-{b - 1} between their pins")
         self._runs[key] = (path, best)
@@ -178,12 +178,14 @@ class Filler:
         could mend it (that segment excluded from that bar). A branch differs from
         its parent by one banned (bar, segment), so its optimum is the parent's best
         path through that bar by any other segment: with the parent's forward and
-        backward tables of the run holding the bar (one pass each way), every
-        branch costs one array minimum. The cheapest branch is expanded next; the
-        first that keeps the rule is the exact optimum under it. Past the budget
-        (REPEAT_SEARCH_WORK edge steps, 8 to 2,000 expansions), every remaining
-        repeat of the cheapest branch is banned at once and re-solved until none is
-        left; the benchmark measures the gap to brute force.
+        backward tables of the run holding the bar, every branch costs one array
+        minimum. A branch's own tables are its parent's, recomputed only between
+        its ban and the bars its own branches need. The cheapest branch is expanded
+        next; the first that keeps the rule is the exact optimum under it. Past the
+        budget (REPEAT_SEARCH_WORK edge steps, 2 to 2,000 passes over the song's
+        bars), the cheapest open branch is carried on greedily: each next break
+        mended by its cheapest branch; the benchmark measures the gap to brute
+        force.
         """
         pins = dict(pins or {})
         K = self.n_bars
@@ -210,47 +212,55 @@ class Filler:
             segments = self._solve_pinned(pins, {})
         except LibraryError:
             raise LibraryError("no admissible sequence of segments fills the song between its pins") from None
-        heap = [(self.plan_of(segments, pinned).total_cost, 0, {}, segments)]
+        # entries: (cost, order, bans, segments, tables by run of the parent, bans not yet in those tables)
+        root = (self.cost_terms(segments, pinned)[3], 0, {}, segments, {}, ())
         seen = {key_of({})}
-        budget = int(np.clip(REPEAT_SEARCH_WORK / (2 * K * self.relaxer.n_edges), 8, 2000))
-        for expansion in range(budget):
-            if not heap:
-                break
-            cost, _, banned, segments = heapq.heappop(heap)
-            found = repetition_violation(segments, pinned, *rule, every_choice=True)
-            if found is None:
-                return self.plan_of(segments, pinned)
-            tables = {}
+        work = 0
+
+        def expand(entry, found) -> list[tuple]:
+            """The branches of ``entry`` that mend its first break ``found``, each solved exactly."""
+            nonlocal work
+            cost, _, banned, segments, inherited, pending = entry
+            tables = dict(inherited)
+            for run in {run_of[q] for q, _ in found}:
+                inside = [q for q, _ in found if run[0] <= q < run[1]]
+                own = [(q, m) for q, m in pending if run[0] <= q < run[1]]
+                base = tables.get(run) or self._new_tables(*run, banned)
+                tables[run], steps = base.extended(self, min(inside), max(inside), own)
+                work += steps
+            children = []
             for q, m in found:
                 child = with_ban(banned, q, m)
                 if not bannable(banned, q, m) or key_of(child) in seen:
                     continue
                 seen.add(key_of(child))
                 run = run_of[q]
-                if run not in tables:
-                    inside = [j for j, _ in found if run[0] <= j < run[1]]
-                    tables[run] = self._run_tables(*run, banned, min(inside), max(inside))
-                path = tables[run].best_avoiding(q, m)
+                path = tables[run].best_avoiding(self, q, m)
                 if path is None:
                     continue  # no admissible sequence with these bans
                 trial = segments.copy()
                 trial[run[0]:run[1]] = path
-                heapq.heappush(heap, (self.plan_of(trial, pinned).total_cost, len(seen), child, trial))
-        # out of budget (or out of branches): from the cheapest branch, ban every later repeat at once
-        # and re-solve
-        if heap:
-            cost, _, banned, segments = heap[0]
-        for _ in range(K):
-            breaks = [(q, m) for q, m in repetition_breaks(segments, pinned, *rule) if bannable(banned, q, m)]
-            if not breaks:
+                children.append((self.cost_terms(trial, pinned)[3], len(seen), child, trial, tables, ((q, m),)))
+            return children
+
+        heap = [root]
+        budget = int(np.clip(REPEAT_SEARCH_WORK / self.relaxer.n_edges, 2 * K, 2000 * K))
+        while heap and work < budget:
+            entry = heapq.heappop(heap)
+            found = repetition_violation(entry[3], pinned, *rule, every_choice=True)
+            if found is None:
+                return self.plan_of(entry[3], pinned)
+            for child in expand(entry, found):
+                heapq.heappush(heap, child)
+        # out of budget: from the cheapest open branch, mend each next break by its cheapest branch
+        entry = heap[0] if heap else root
+        for _ in range(K * max(self.repeat_window, self.repeat_run, 1)):
+            found = repetition_violation(entry[3], pinned, *rule, every_choice=True)
+            children = expand(entry, found) if found is not None else []
+            if not children:
                 break
-            for q, m in breaks:
-                banned = with_ban(banned, q, m)
-            try:
-                segments = self._solve_pinned(pins, banned)
-            except LibraryError:
-                break
-        return self.plan_of(segments, pinned)
+            entry = min(children)
+        return self.plan_of(entry[3], pinned)
 
     def _free_runs(self, pins: dict[int, int]) -> list[tuple[int, int, int | None, int | None]]:
         """(first bar, end bar, pinned segment before, after) of each run of free bars."""
@@ -258,32 +268,22 @@ class Filler:
         bounds = [-1] + sorted(pins) + [K]
         return [(lo + 1, hi, pins.get(lo), pins.get(hi)) for lo, hi in zip(bounds[:-1], bounds[1:]) if hi - lo > 1]
 
-    def _forward(self, a: int, b: int, left: int | None, banned: dict[int, set[int]],
-                 until: int | None = None) -> "RunTables":
-        """The forward pass of the dynamic programme over free bars a..b-1 under ``banned``
-        (up to bar ``until`` only, when given)."""
+    def _new_tables(self, a: int, b: int, left: int | None, right: int | None,
+                    banned: dict[int, set[int]]) -> "RunTables":
+        """Empty dynamic-programme tables of free bars a..b-1 under ``banned`` (fill them with
+        ``RunTables.extended``)."""
         banned = {q: m for q, m in banned.items() if a <= q < b and m}
         nodes = np.stack([self._node(q, banned) for q in range(a, b)])
-        arrive = np.empty_like(nodes)
+        arrive, leave = np.empty_like(nodes), np.empty_like(nodes)
         arrive[0] = self.pin_edge("out", left) if left is not None else 0
-        for i in range(1, (b if until is None else until + 1) - a):
-            arrive[i] = self.relaxer.relax(arrive[i - 1] + nodes[i - 1], needed=np.isfinite(nodes[i]))
-        return RunTables(a, nodes, arrive, self.relaxer)
+        leave[-1] = self.pin_edge("in", right) if right is not None else 0
+        return RunTables(a, nodes, arrive, leave, 0, len(nodes) - 1)
 
-    def _run_tables(self, a: int, b: int, left: int | None, right: int | None,
-                    banned: dict[int, set[int]], lo: int, hi: int) -> "RunTables":
-        """Dynamic-programme tables of free bars a..b-1 under ``banned`` for paths through bars
-        lo..hi: forward up to hi, backward down to lo (about one pass over the run in all)."""
-        tables = self._forward(a, b, left, banned, until=hi)
+    def reverse_relaxer(self) -> LayerRelaxer:
+        """The layer step over the reversed graph (the backward passes of the repetition search)."""
         if self._reverse is None:
             self._reverse = LayerRelaxer(self.graph.reversed(), self.beta)
-        nodes = tables.nodes
-        leave = np.empty_like(nodes)
-        leave[-1] = self.pin_edge("in", right) if right is not None else 0
-        for i in range(len(nodes) - 2, lo - a - 1, -1):
-            leave[i] = self._reverse.relax(nodes[i + 1] + leave[i + 1], needed=np.isfinite(nodes[i]))
-        tables.leave, tables.reverse = leave, self._reverse
-        return tables
+        return self._reverse
 
     def _source_order(self) -> np.ndarray:
         """[M, 2] (dance, bar) of each segment: consecutive bars of one dance follow each other."""
@@ -302,8 +302,9 @@ class Filler:
                 segments[lo + 1:hi] = path
         return segments
 
-    def plan_of(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> Fill:
-        """The Fill and its costs for a given segment per bar (pinned bars may exceed the stretch range)."""
+    def cost_terms(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> tuple[np.ndarray, ...]:
+        """connect, music, stretch [K] of a given segment per bar, and the total (inf where a free bar
+        breaks the stretch range or a segment fills two consecutive bars not both pinned)."""
         K = self.n_bars
         bars = np.arange(K)
         connect = np.zeros(K)
@@ -311,12 +312,17 @@ class Filler:
         music = self.music[bars, segments]
         stretch = self.stretch[bars, segments]
         total = float(self.beta * connect.sum() + (1 - self.beta) * music.sum() + self.stretch_weight * stretch.sum())
-        for q in range(1, K):
-            if segments[q] == segments[q - 1] and not {q, q - 1} <= pinned:
-                total = float("inf")
-        for q in bars:
-            if q not in pinned and not self.fits[q, segments[q]]:
-                total = float("inf")
+        free = np.ones(K, bool)
+        free[list(pinned)] = False
+        repeated = (segments[1:] == segments[:-1]) & (free[1:] | free[:-1])
+        if repeated.any() or (free & ~self.fits[bars, segments]).any():
+            total = float("inf")
+        return connect, music, stretch, total
+
+    def plan_of(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> Fill:
+        """The Fill and its costs for a given segment per bar (pinned bars may exceed the stretch range)."""
+        connect, music, stretch, total = self.cost_terms(segments, pinned)
+        bars = np.arange(self.n_bars)
         ids = [s.id for s in self.lib.segments]
         return Fill([BarChoice(int(q), int(segments[q]), ids[segments[q]], int(q) in pinned, float(connect[q]),
                                float(music[q]), float(stretch[q]), float(self.factor[q, segments[q]]))
@@ -325,37 +331,64 @@ class Filler:
 
 @dataclass
 class RunTables:
-    """The dynamic programme of one run of free bars, forward and (for the repetition search) backward.
+    """The dynamic programme of one run of free bars, forward and backward, filled as needed.
 
     nodes [n, M] : node cost of each segment at each bar of the run
-    arrive [n, M] : least cost of reaching segment B at bar i, before its node cost
-    leave [n, M] : least cost of the rest of the run after bar i from segment B (backward tables only)
-    Paths are recovered one bar at a time by the relaxers (``LayerRelaxer.predecessor``). Tables
-    made for paths through some bars only are filled up to and from those bars.
+    arrive [n, M] : least cost of reaching segment B at bar i, before its node cost (valid up to
+        ``forward_to``)
+    leave [n, M] : least cost of the rest of the run after bar i from segment B (valid from
+        ``backward_from``)
+    Paths are recovered one bar at a time by the layer steps (``LayerRelaxer.predecessor``).
     """
 
     first: int
     nodes: np.ndarray
     arrive: np.ndarray
-    relaxer: LayerRelaxer
-    leave: np.ndarray | None = None
-    reverse: LayerRelaxer | None = None
-
+    leave: np.ndarray
+    forward_to: int
+    backward_from: int
     def forward(self, i: int) -> np.ndarray:
         """[M] least cost of the run's bars up to and including bar i, ending in each segment."""
         return self.arrive[i] + self.nodes[i]
 
-    def back_from(self, bar: int, segment: int) -> np.ndarray:
+    def extended(self, filler: "Filler", lo: int, hi: int,
+                 bans: list[tuple[int, int]] = ()) -> tuple["RunTables", int]:
+        """Tables valid for paths through bars lo..hi, with ``bans`` (bar, segment) added, and the
+        number of layer steps that took. With bans, a copy: bans at bar i change arrive only after
+        i and leave only before it, so only those stretches are recomputed; without, filled in
+        place (tables shared by branches of one parent hold the same bans)."""
+        a = self.first
+        t = self
+        if bans:
+            t = RunTables(a, self.nodes.copy(), self.arrive.copy(), self.leave.copy(),
+                          min(self.forward_to, *(q - a for q, _ in bans)),
+                          max(self.backward_from, *(q - a for q, _ in bans)))
+            for q, m in bans:
+                t.nodes[q - a, m] = np.inf
+        steps = 0
+        for i in range(t.forward_to + 1, hi - a + 1):
+            t.arrive[i] = filler.relaxer.relax(t.forward(i - 1), needed=np.isfinite(t.nodes[i]))
+            steps += 1
+        t.forward_to = max(t.forward_to, hi - a)
+        for i in range(t.backward_from - 1, lo - a - 1, -1):
+            t.leave[i] = filler.reverse_relaxer().relax(t.nodes[i + 1] + t.leave[i + 1],
+                                                        needed=np.isfinite(t.nodes[i]))
+            steps += 1
+        t.backward_from = min(t.backward_from, lo - a)
+        return t, steps
+
+    def back_from(self, bar: int, segment: int, relaxer: LayerRelaxer) -> np.ndarray:
         """[bar - first + 1] the cheapest path of the run's bars up to ``bar`` ending in ``segment``."""
         i = bar - self.first
         path = np.empty(i + 1, int)
         path[i] = segment
         for j in range(i, 0, -1):
-            path[j - 1] = self.relaxer.predecessor(self.forward(j - 1), path[j], self.arrive[j, path[j]])
+            path[j - 1] = relaxer.predecessor(self.forward(j - 1), path[j], self.arrive[j, path[j]])
         return path
 
-    def best_avoiding(self, bar: int, segment: int) -> np.ndarray | None:
-        """The run's cheapest path that does not put ``segment`` on ``bar`` (None if there is none)."""
+    def best_avoiding(self, filler: "Filler", bar: int, segment: int) -> np.ndarray | None:
+        """The run's cheapest path that does not put ``segment`` on ``bar`` (None if there is none;
+        the tables must be ``extended`` through ``bar``)."""
         i = bar - self.first
         through = self.forward(i) + self.leave[i]
         through[segment] = np.inf
@@ -364,10 +397,12 @@ class RunTables:
             return None
         n = len(self.nodes)
         path = np.empty(n, int)
-        path[:i + 1] = self.back_from(bar, b)
+        path[:i + 1] = self.back_from(bar, b, filler.relaxer)
+        reverse = filler.reverse_relaxer()
         for j in range(i, n - 1):
-            path[j + 1] = self.reverse.predecessor(self.nodes[j + 1] + self.leave[j + 1], path[j], self.leave[j, path[j]])
+            path[j + 1] = reverse.predecessor(self.nodes[j + 1] + self.leave[j + 1], path[j], self.leave[j, path[j]])
         return path
+
 
 def repetition_breaks(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,
                       run: int) -> list[tuple[int, int]]:

@@ -338,7 +338,7 @@ class LayerRelaxer:
 
     def _exact(self, cost: np.ndarray, targets: np.ndarray, best: np.ndarray) -> None:
         """best at ``targets`` over every A, from their exact columns."""
-        step = max(1, self.columns.capacity // 2)
+        step = max(1, min(256, self.columns.capacity // 2))  # bounded temporaries
         for c0 in range(0, len(targets), step):
             chunk = targets[c0:c0 + step]
             best[chunk] = (cost[None, :] + self.columns.get(chunk)).min(axis=1)

@@ -130,9 +130,9 @@ def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban(
     rng = np.random.default_rng(12)
     f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=6, deep=12))
     path, _ = f._solve_run(0, 7, None, 3, {})
-    tables = f._run_tables(0, 7, None, 3, {}, 0, 6)
+    tables, _ = f._new_tables(0, 7, None, 3, {}).extended(f, 0, 6)
     for q in (0, 3, 6):
-        branch = tables.best_avoiding(q, path[q])
+        branch = tables.best_avoiding(f, q, path[q])
         again, cost = f._solve_run(0, 7, None, 3, {q: {path[q]}})
         assert branch[q] != path[q]
         segments = np.r_[branch, 3, np.zeros(4, int)]
