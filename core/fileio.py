@@ -58,3 +58,43 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def load_npz_mapped(path: str | os.PathLike) -> dict:
+    """The arrays of an ``.npz`` file, memory-mapped where stored uncompressed (``np.savez``): the
+    operating system reads each part when it is first used, so opening a large file costs nothing.
+
+    Raises ValueError (or zipfile.BadZipFile, OSError) for a file that is not such an archive.
+    """
+    import struct
+    import zipfile
+
+    import numpy as np
+    fmt = np.lib.format
+    out = {}
+    with zipfile.ZipFile(path) as archive, open(path, "rb") as fh:
+        for info in archive.infolist():
+            name = info.filename.removesuffix(".npy")
+            if info.compress_type != zipfile.ZIP_STORED:
+                with archive.open(info) as member:
+                    out[name] = fmt.read_array(member, allow_pickle=False)
+                continue
+            fh.seek(info.header_offset)
+            local = fh.read(30)
+            if len(local) < 30 or local[:4] != b"PK\x03\x04":
+                raise ValueError(f"member {info.filename}: no local header")
+            name_length, extra_length = struct.unpack("<HH", local[26:30])
+            fh.seek(info.header_offset + 30 + name_length + extra_length)
+            version = fmt.read_magic(fh)
+            if version not in ((1, 0), (2, 0)):
+                raise ValueError(f"member {info.filename}: npy format {version} is not supported")
+            read_header = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+            shape, fortran, dtype = read_header(fh)
+            if dtype.hasobject:
+                raise ValueError(f"member {info.filename}: holds Python objects")
+            size = int(np.prod(shape)) * dtype.itemsize
+            if fh.tell() + size > info.header_offset + 30 + name_length + extra_length + info.file_size:
+                raise ValueError(f"member {info.filename}: shorter than its header says")
+            out[name] = np.empty(shape, dtype) if size == 0 else \
+                np.memmap(path, dtype=dtype, mode="r", offset=fh.tell(), shape=shape, order="F" if fortran else "C")
+    return out

@@ -24,7 +24,7 @@ import numpy as np
 from . import cache, checks
 from .checks import FieldError
 from .errors import ChoreoError, HierarchyMismatch, LibraryError
-from .fileio import atomic_write_bytes
+from .fileio import atomic_write_bytes, load_npz_mapped
 from .motion.bvh import read_bvh
 from .motion.features import intensity, kinematic_beats, link_directions, shape_descriptor
 from .motion.kinematics import drop_static_root, joint_positions, resample
@@ -46,6 +46,34 @@ AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 LIBRARY_VERSION = b"library-4"
 Progress = Callable[[float, str], None]
 log = logging.getLogger("choreo")
+
+
+class StoredMotion(Motion):
+    """A dance's motion as a library file holds it: its rotations and root path are memory-mapped
+    views of the file, and the full translations (root path + bone offsets) are made when first
+    read, so opening a library reads no motion at all."""
+
+    def __init__(self, skeleton: Skeleton, fps: float, rotations: np.ndarray,
+                 translations: np.ndarray | None = None, *, root: np.ndarray | None = None) -> None:
+        self.skeleton, self.fps, self.rotations = skeleton, fps, rotations
+        self._translations, self._root = translations, root
+
+    @property
+    def translations(self) -> np.ndarray:
+        if self._translations is None:
+            t = np.broadcast_to(self.skeleton.offsets, (len(self._root), self.skeleton.n_joints, 3)).copy()
+            t[:, 0] = self._root
+            self._translations = t
+        return self._translations
+
+    @property
+    def root_pos(self) -> np.ndarray:
+        return self._root if self._translations is None else self._translations[:, 0]
+
+    def frames(self, start: int, stop: int) -> Motion:
+        if self._translations is not None:
+            return super().frames(start, stop)
+        return StoredMotion(self.skeleton, self.fps, self.rotations[start:stop], root=self._root[start:stop])
 
 
 @dataclass
@@ -512,12 +540,11 @@ def load_library(path: str | os.PathLike, progress: Progress | None = None) -> L
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
+        arrays = load_npz_mapped(path)
         meta = json.loads(arrays.pop("meta").tobytes().decode())
         if not isinstance(meta, dict):
             raise ValueError("its header is not an object")
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, KeyError, EOFError, UnicodeDecodeError, zipfile.BadZipFile) as exc:
         raise LibraryError(f"{path}: not a Choreo Studio library ({exc})") from None
     if meta.get("version") != LIBRARY_VERSION.decode():
         return _rebuild(path, meta, progress)
@@ -533,22 +560,27 @@ def _library_from(path: Path, arrays: dict, meta: dict) -> Library:
     sk = Skeleton(s["names"], np.array(s["parents"], dtype=int), np.array(s["offsets"]),
                   [tuple(c) for c in s["channels"]], {int(k): np.array(v) for k, v in s["end_sites"].items()})
     fps = float(meta["fps"])
-    rotations, root = arrays.pop("rotations").astype(float), arrays.pop("root")
+    rotations, root = arrays.pop("rotations"), arrays.pop("root")
     beats, n_beats = arrays.pop("beats"), arrays.pop("n_beats")
     frame_ends = np.cumsum([d["frames"] for d in meta["dances"]])
+    # views of the file must cover exactly what the header says, or a dance would silently shrink
+    if rotations.shape != (frame_ends[-1], sk.n_joints, 4) or root.shape != (frame_ends[-1], 3):
+        raise ValueError(f"motion arrays {rotations.shape} and {root.shape} do not hold "
+                         f"{frame_ends[-1]} frames of {sk.n_joints} joints")
     beat_ends = np.cumsum(n_beats)
     music_frames, music = arrays.pop("music_frames"), meta["music"]
     music_ends = np.cumsum([m["frames"] for m in music])
     dances = []
     for i, d in enumerate(meta["dances"]):
         a, b = (frame_ends[i - 1] if i else 0), frame_ends[i]
-        translations = np.broadcast_to(sk.offsets, (b - a, sk.n_joints, 3)).copy()
-        translations[:, 0] = root[a:b]
         grid = BarGrid(beats[(beat_ends[i - 1] if i else 0):beat_ends[i]], d["beats_per_bar"], d["first_downbeat"])
         frames = music_frames[music_ends[i] - music[i]["frames"]:music_ends[i]] if music[i]["present"] else None
-        dances.append(Dance(d["name"], Motion(sk, fps, rotations[a:b], translations), grid,
+        dances.append(Dance(d["name"], StoredMotion(sk, fps, rotations[a:b], root=root[a:b]), grid,
                             d["has_music"], d["mirrored"], d["tags"], frames, float(music[i]["offset"])))
     segments = [Segment(i, int(dn), int(bar), int(a), int(b), float(du)) for i, dn, bar, a, b, du in meta["segments"]]
+    short = [k for k, v in arrays.items() if len(v) != len(segments)]
+    if short:
+        raise ValueError(f"feature '{short[0]}' has {len(arrays[short[0]])} rows for {len(segments)} segments")
     features = SegmentFeatures(sim_scale=float(meta["sim_scale"]), **arrays)
     return Library(sk, {k: int(v) for k, v in meta["roles"].items()}, fps, dances, segments, features,
                    meta.get("source", str(path)), dict(meta.get("build") or {}))

@@ -126,3 +126,28 @@ def test_a_slightly_lopsided_skeleton_mirrors_and_a_very_lopsided_one_does_not(d
     else:
         with pytest.raises(LibraryError, match="'LeftForeArm' differs from its mirrored partner by 23%"):
             mirror_motion(lopsided)
+
+
+def test_opening_a_library_maps_its_motion_and_reads_a_dance_only_when_used(tmp_path, demo_library):
+    write_bvh(tmp_path / "one.bvh", demo_library.dances[0].motion)
+    built = build_library(tmp_path, bpm=100, use_cache=False)
+    save_library(tmp_path / "lib.choreolib", built)
+    opened = load_library(tmp_path / "lib.choreolib")
+    motion = opened.dances[0].motion
+    assert isinstance(motion.rotations, np.memmap) and motion._translations is None  # nothing read yet
+    assert np.allclose(motion.root_pos, built.dances[0].motion.root_pos)
+    clip = opened.clip(3)
+    assert clip.n_frames == built.segments[3].stop - built.segments[3].start
+    assert np.allclose(joint_positions(clip), joint_positions(built.clip(3)), atol=1e-3)  # float32 rotations
+    assert np.allclose(joint_positions(motion), joint_positions(built.dances[0].motion), atol=1e-3)
+
+
+def test_a_library_file_with_motion_missing_is_refused_not_shortened(tmp_path, demo_library):
+    write_bvh(tmp_path / "one.bvh", demo_library.dances[0].motion)
+    save_library(tmp_path / "lib.choreolib", build_library(tmp_path, bpm=100, use_cache=False))
+    with np.load(tmp_path / "lib.choreolib") as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["rotations"] = arrays["rotations"][:-10]
+    np.savez(tmp_path / "cut.npz", **arrays)
+    with pytest.raises(LibraryError, match="damaged.*frames"):
+        load_library(tmp_path / "cut.npz")
