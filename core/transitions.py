@@ -40,7 +40,8 @@ GRAPH_VERSION = b"transitions-2"  # 2: successor lists as deep as predecessor li
 DEFAULT_K = 32  # joins per segment in every layer step
 DEEP_K = 256  # predecessors kept for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
-COLUMN_CACHE_BYTES = 256 << 20  # exact columns kept for the fall-back
+COLUMN_CACHE_BYTES = 128 << 20  # exact columns (and rows) kept, per cache
+CHEAPEST = 64  # the segments of a layer whose exact rows are used when many steps are open
 log = logging.getLogger("choreo")
 
 
@@ -105,6 +106,7 @@ class TransitionGraph:
     k: int
     costs: FeatureCosts | MatrixCosts | ReversedCosts = field(repr=False)
     complete: bool = False
+    _in_edges: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n_segments(self) -> int:
@@ -114,6 +116,20 @@ class TransitionGraph:
         """The graph of every join run backwards (successors become predecessors)."""
         return TransitionGraph(self.pred, self.pred_cost, self.succ, self.succ_cost, self.k,
                                ReversedCosts(self.costs), self.complete)
+
+    def in_edges(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joins listed at ``depth`` grouped by the segment they enter: src [E], starts [M + 1]
+        (B's joins are src[starts[B]:starts[B + 1]], sorted by A) and C_connect [E]. Made once."""
+        cached = self._in_edges.get(depth)
+        if cached is None:
+            M = self.n_segments
+            src = np.concatenate([self.pred[:, :depth].ravel(), np.repeat(np.arange(M, dtype=np.int32), depth)])
+            dst = np.concatenate([np.repeat(np.arange(M, dtype=np.int32), depth), self.succ[:, :depth].ravel()])
+            cost = np.concatenate([self.pred_cost[:, :depth].ravel(), self.succ_cost[:, :depth].ravel()])
+            _, first = np.unique(dst.astype(np.int64) * M + src, return_index=True)  # sorted by B, then A
+            starts = np.searchsorted(dst[first], np.arange(M + 1))
+            cached = self._in_edges[depth] = (src[first], starts, cost[first])
+        return cached
 
     def row(self, a: int) -> np.ndarray:
         """C_connect [M] out of segment a into every segment (exact)."""
@@ -231,18 +247,72 @@ def library_graph(lib, progress: Callable[[float, str], None] | None = None,
     return graph
 
 
+class ListedJoins:
+    """The joins a transition graph lists at one depth, as a layer step reads them, for one beta.
+
+    In-edges of B: its ``depth`` cheapest predecessors and every A listing B among its ``depth``
+    cheapest successors, once each, grouped by B (``TransitionGraph.in_edges``). A join left out
+    lists neither end, so w(A, B) >= max(floor_in(B), floor_out(A)), the depth-th cheapest join
+    into B and out of A; sorting A by floor_out turns the least cost over left-out joins into one
+    prefix and one suffix minimum per layer.
+    """
+
+    def __init__(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
+        M = graph.n_segments
+        self.src, self.starts, cost = graph.in_edges(depth)
+        self.weight = (beta * cost).astype(np.float32)
+        self.complete = depth >= M - 1
+        floor_in = (beta * graph.pred_cost[:, depth - 1]).astype(np.float32)
+        floor_out = (beta * graph.succ_cost[:, depth - 1]).astype(np.float32)
+        self.floor_in = np.full(M, np.inf, np.float32) if self.complete else floor_in
+        self.by_floor_out = np.argsort(floor_out, kind="stable")
+        self.floor_out_sorted = floor_out[self.by_floor_out]
+        # A with floor_out(A) <= floor_in(B) are bounded by floor_in(B), the others by their own floor
+        self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
+        self._buffer = np.empty(len(self.src), np.float32)
+
+    def minimum(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
+        """The least cost[A] + w(A, B) over B's listed in-edges, for every B or for ``targets``."""
+        if targets is None:
+            vals = np.take(cost, self.src, out=self._buffer)
+            vals += self.weight
+            return np.minimum.reduceat(vals, self.starts[:-1])
+        lengths = self.starts[targets + 1] - self.starts[targets]
+        offsets = np.cumsum(lengths) - lengths
+        edges = np.repeat(self.starts[targets] - offsets, lengths) + np.arange(lengths.sum())
+        return np.minimum.reduceat(cost[self.src[edges]] + self.weight[edges], offsets)
+
+    def bound(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
+        """A lower bound on cost[A] + w(A, B) over the joins into B that are not listed."""
+        c = cost[self.by_floor_out]
+        low = np.minimum.accumulate(c)  # min cost over A sorted below a split
+        high = np.minimum.accumulate((c + self.floor_out_sorted)[::-1])[::-1]  # over A above it
+        split, floor = (self.split, self.floor_in) if targets is None else (self.split[targets], self.floor_in[targets])
+        below = np.where(split > 0, low[np.maximum(split - 1, 0)] + floor, np.inf)
+        above = np.where(split < len(low), high[np.minimum(split, len(low) - 1)], np.inf)
+        return np.minimum(below, above)
+
+    def reaching(self, cost: np.ndarray, b: int, best: float) -> int | None:
+        """A listed A with cost[A] + w(A, b) <= ``best``, or None."""
+        edges = slice(self.starts[b], self.starts[b + 1])
+        vals = cost[self.src[edges]] + self.weight[edges]
+        i = int(np.argmin(vals))
+        return int(self.src[edges][i]) if vals[i] <= best else None
+
+
 @dataclass
 class LayerRelaxer:
     """One exact step of the layered dynamic programme over a transition graph, for one beta.
 
     ``relax(cost)`` returns best [M] = min_A cost[A] + w(A, B), with w = beta
     C_connect in float32 (inf on A = B), exactly as the dense programme finds it;
-    ``predecessor`` the minimising A of one B. A step runs in three stages, each
-    only for the segments the one before left unproved: the k listed joins of
-    every segment (and the bound over the others), B's deeper predecessor list
-    (and the bound beyond it), B's exact column. ``deep`` and ``fallbacks`` count
-    the (layer, B) steps that needed the second and the third stage; ``layers``
-    and ``fallback_layers`` the steps and those with any exact column.
+    ``predecessor`` the minimising A of one B. A step runs in stages, each only
+    for the segments the one before left unproved: the graph's first k joins of
+    every segment and the bound over the rest; when many are open, the exact rows
+    of the CHEAPEST cheapest segments of the layer (the bound then covers the
+    others only); the deep lists and their bound; the exact column. ``deep`` and ``fallbacks`` count the (layer, B) steps that
+    needed the second and the third stage; ``layers`` and ``fallback_layers`` the
+    steps and those with any exact column.
     """
 
     graph: TransitionGraph
@@ -254,68 +324,51 @@ class LayerRelaxer:
 
     def __post_init__(self) -> None:
         g = self.graph
-        M, k = g.n_segments, g.k
-        # in-edges of B: its k predecessors and the A listing B as a successor, once each, grouped by B
-        src = np.concatenate([g.pred[:, :k].ravel(), np.repeat(np.arange(M, dtype=np.int32), k)])
-        dst = np.concatenate([np.repeat(np.arange(M, dtype=np.int32), k), g.succ[:, :k].ravel()])
-        cost = np.concatenate([g.pred_cost[:, :k].ravel(), g.succ_cost[:, :k].ravel()])
-        edge_id = dst.astype(np.int64) * M + src
-        _, first = np.unique(edge_id, return_index=True)  # sorted by B, then A
-        self.src, self.dst = src[first], dst[first]
-        self.weight = (self.beta * cost[first]).astype(np.float32)
-        self.starts = np.append(np.searchsorted(self.dst, np.arange(M)), len(self.src))
-        self.deep_weight = (self.beta * g.pred_cost).astype(np.float32)
-        self._buffer = np.empty(len(self.src), np.float32)
+        self.first = ListedJoins(g, g.k, self.beta)
+        self.second = ListedJoins(g, g.pred.shape[1], self.beta)
         self.columns = ColumnCache(g, self.beta)
-        floor_out = (self.beta * g.succ_cost[:, k - 1]).astype(np.float32)
-        self.by_floor_out = np.argsort(floor_out, kind="stable")
-        self.floor_out_sorted = floor_out[self.by_floor_out]
-        # floors of the joins into B left out of its lists (inf: none is left out)
-        self.floor_in = self.deep_weight[:, k - 1] if k < M - 1 else np.full(M, np.inf, np.float32)
-        self.floor_deep = self.deep_weight[:, -1] if not g.complete else np.full(M, np.inf, np.float32)
-        # A with floor_out(A) <= floor(B) are bounded by floor(B), the others by their own floor
-        self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
-        self.split_deep = np.searchsorted(self.floor_out_sorted, self.floor_deep, side="right")
+        self.rows = ColumnCache(g, self.beta, rows=True)
+        self.cheapest = 0
 
     @property
     def n_edges(self) -> int:
-        return len(self.src)
-
-    def _bound(self, sorted_cost: tuple[np.ndarray, np.ndarray], split: np.ndarray, floor: np.ndarray) -> np.ndarray:
-        """A lower bound on cost[A] + w(A, B) over the joins (A, B) whose w >= max(floor(B), floor_out(A))."""
-        low, high = sorted_cost
-        below = np.where(split > 0, low[np.maximum(split - 1, 0)] + floor, np.inf)
-        above = np.where(split < len(low), high[np.minimum(split, len(low) - 1)], np.inf)
-        return np.minimum(below, above)
+        return len(self.first.src)
 
     def unlisted_bound(self, cost: np.ndarray) -> np.ndarray:
-        """[M] a lower bound on cost[A] + w(A, B) over every join (A, B) the k lists leave out."""
-        return self._bound(self._sorted(cost), self.split, self.floor_in)
-
-    def _sorted(self, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        c = cost[self.by_floor_out]
-        low = np.minimum.accumulate(c)  # min cost over A sorted below a split
-        high = np.minimum.accumulate((c + self.floor_out_sorted)[::-1])[::-1]  # over A above it
-        return low, high
+        """[M] a lower bound on cost[A] + w(A, B) over every join (A, B) the first k lists leave out."""
+        return self.first.bound(np.asarray(cost, np.float32))
 
     def relax(self, cost: np.ndarray, needed: np.ndarray | None = None) -> np.ndarray:
         """best [M] = min_A cost[A] + w(A, B) for the layer costs ``cost`` [M]; with ``needed`` [M]
         bool, only those entries are exact (the others are the listed minimum, an upper bound: e.g.
         segments the next bar cannot use). ``predecessor`` recovers the minimising A of one B."""
         cost = np.asarray(cost, np.float32)
-        vals = np.take(cost, self.src, out=self._buffer)
-        vals += self.weight
-        best = np.minimum.reduceat(vals, self.starts[:-1])
+        best = self.first.minimum(cost)
         self.layers += 1
-        sorted_cost = self._sorted(cost)
-        unproved = best > self._bound(sorted_cost, self.split, self.floor_in)
+        if self.first.complete:
+            return best
+        unproved = best > self.first.bound(cost)
         open_ = np.flatnonzero(unproved if needed is None else unproved & needed)
         if not len(open_):
             return best
+        rest = cost
+        if len(open_) > CHEAPEST:
+            # a few very cheap segments (e.g. those that join a pin well) leave most steps open:
+            # their exact rows settle every join out of them, and the bound covers only the others
+            cheap = np.argpartition(cost, CHEAPEST)[:CHEAPEST]
+            self.cheapest += 1
+            via = (cost[cheap, None] + self.rows.get(cheap)[:, open_]).min(axis=0)
+            best[open_] = np.minimum(best[open_], via)
+            rest = cost.copy()
+            rest[cheap] = np.inf
+            open_ = open_[best[open_] > self.first.bound(rest, open_)]
+            if not len(open_):
+                return best
         self.deep += len(open_)
-        deep = (cost[self.graph.pred[open_]] + self.deep_weight[open_]).min(axis=1)
-        best[open_] = np.minimum(best[open_], deep)
-        open_ = open_[best[open_] > self._bound(sorted_cost, self.split_deep[open_], self.floor_deep[open_])]
+        best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_))
+        if self.second.complete:
+            return best
+        open_ = open_[best[open_] > self.second.bound(rest, open_)]
         if len(open_):
             self.fallbacks += len(open_)
             self.fallback_layers += 1
@@ -323,18 +376,13 @@ class LayerRelaxer:
         return best
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
-        """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's listed
-        joins when they reach it, else its deeper list, else its exact column."""
-        edges = slice(self.starts[b], self.starts[b + 1])
-        vals = cost[self.src[edges]] + self.weight[edges]
-        i = int(np.argmin(vals))
-        if vals[i] <= best:
-            return int(self.src[edges][i])
-        vals = cost[self.graph.pred[b]] + self.deep_weight[b]
-        i = int(np.argmin(vals))
-        if vals[i] <= best:
-            return int(self.graph.pred[b, i])
-        return int(np.argmin(cost + self.columns.get(np.array([b]))[0]))
+        """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first
+        listed joins when they reach it, else its deep ones, else its exact column."""
+        for joins in (self.first, self.second):
+            a = joins.reaching(cost, b, best)
+            if a is not None:
+                return a
+        return int(np.argmin(cost + self.columns.get(np.array([b]))[0]))  # rows reach it, or the column
 
     def _exact(self, cost: np.ndarray, targets: np.ndarray, best: np.ndarray) -> None:
         """best at ``targets`` over every A, from their exact columns."""
@@ -345,13 +393,14 @@ class LayerRelaxer:
 
 
 class ColumnCache:
-    """Exact columns w(., B) = beta C_connect(., B) (float32 [M], inf at B) of the segments whose
-    layer step the bound did not prove, kept in a store of bounded size (oldest out first):
-    the same few segments tend to fall back layer after layer and solve after solve."""
+    """Exact columns w(., B) = beta C_connect(., B) (float32 [M], inf at B), or with ``rows`` the
+    rows w(A, .), kept in a store of bounded size (oldest out first): the segments a layer step
+    needs them for tend to recur layer after layer and solve after solve."""
 
-    def __init__(self, graph: TransitionGraph, beta: float, max_bytes: int = COLUMN_CACHE_BYTES) -> None:
+    def __init__(self, graph: TransitionGraph, beta: float, max_bytes: int = COLUMN_CACHE_BYTES,
+                 rows: bool = False) -> None:
         M = graph.n_segments
-        self.graph, self.beta = graph, beta
+        self.graph, self.beta, self.rows = graph, beta, rows
         self.capacity = int(max(2, min(M, max_bytes // (4 * M))))
         self.store = np.empty((self.capacity, M), np.float32)  # pages are touched only as slots fill
         self.slot_of = np.full(M, -1, np.int64)
@@ -368,7 +417,9 @@ class ColumnCache:
             self.hand = int((self.hand + len(missing)) % self.capacity)
             evicted = self.owner[slots]
             self.slot_of[evicted[evicted >= 0]] = -1
-            block = (self.beta * self.graph.costs.block(slice(None), missing)).astype(np.float32).T
+            costs = self.graph.costs
+            block = costs.block(missing, slice(None)) if self.rows else costs.block(slice(None), missing).T
+            block = (self.beta * block).astype(np.float32)
             block[np.arange(len(missing)), missing] = np.inf
             self.store[slots] = block
             self.owner[slots] = missing

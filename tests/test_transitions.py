@@ -56,7 +56,9 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
     assert relaxer.layers == 4
 
 
-def test_the_fall_back_completes_the_steps_the_bound_leaves_open():
+def test_the_exact_columns_complete_the_steps_no_list_proves(monkeypatch):
+    import core.transitions
+    monkeypatch.setattr(core.transitions, "CHEAPEST", 10 ** 6)  # the cheapest-rows stage never runs
     f = random_library(250, seed=3).features
     relaxer = LayerRelaxer(build_graph(f, k=2, deep=4), beta=0.5)
     cost = (np.random.default_rng(1).random(250) * 30).astype(np.float32)
@@ -65,6 +67,19 @@ def test_the_fall_back_completes_the_steps_the_bound_leaves_open():
     assert np.array_equal(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0))
     relaxer.relax(cost)
     assert relaxer.columns.computed == relaxer.fallbacks // 2  # the second step reuses the exact columns
+
+
+def test_the_cheapest_segments_rows_settle_a_layer_a_few_segments_dominate():
+    """A layer where a few segments cost far less than the rest (as after a pin): their exact rows
+    prove most steps, and the result is still the dense minimum."""
+    f = random_library(400, seed=5).features
+    relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
+    rng = np.random.default_rng(2)
+    cost = (10 + rng.random(400) * 30).astype(np.float32)
+    cost[rng.choice(400, 30, replace=False)] = rng.random(30).astype(np.float32)
+    best = relaxer.relax(cost)
+    assert relaxer.cheapest == 1 and relaxer.fallbacks < 40
+    assert np.array_equal(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0))
 
 
 def test_a_step_asked_for_some_segments_is_exact_there_and_an_upper_bound_elsewhere():
