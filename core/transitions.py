@@ -41,7 +41,7 @@ DEFAULT_K = 32  # joins per segment in every layer step
 DEEP_K = 256  # predecessors kept for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 COLUMN_CACHE_BYTES = 128 << 20  # exact columns (and rows) kept, per cache
-CHEAPEST = 64  # the segments of a layer whose exact rows are used when many steps are open
+CHEAPEST = 32  # the segments of a layer whose exact rows are used when many steps are open
 log = logging.getLogger("choreo")
 
 
@@ -106,16 +106,18 @@ class TransitionGraph:
     k: int
     costs: FeatureCosts | MatrixCosts | ReversedCosts = field(repr=False)
     complete: bool = False
-    _in_edges: dict = field(default_factory=dict, repr=False, compare=False)
+    _in_edges: dict = field(default_factory=dict, repr=False, compare=False)  # derived structures, made once
 
     @property
     def n_segments(self) -> int:
         return len(self.succ)
 
     def reversed(self) -> "TransitionGraph":
-        """The graph of every join run backwards (successors become predecessors)."""
-        return TransitionGraph(self.pred, self.pred_cost, self.succ, self.succ_cost, self.k,
-                               ReversedCosts(self.costs), self.complete)
+        """The graph of every join run backwards (successors become predecessors); made once."""
+        if "reversed" not in self._in_edges:
+            self._in_edges["reversed"] = TransitionGraph(self.pred, self.pred_cost, self.succ, self.succ_cost,
+                                                         self.k, ReversedCosts(self.costs), self.complete)
+        return self._in_edges["reversed"]
 
     def in_edges(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joins listed at ``depth`` grouped by the segment they enter: src [E], starts [M + 1]
