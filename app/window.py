@@ -531,22 +531,25 @@ class MainWindow(QMainWindow):
     def open_library(self) -> None:
         folder = QFileDialog.getExistingDirectory(self, "Import a folder of BVH dances")
         if folder:
-            self.import_library(folder, str(Path(folder) / "library.choreolib"))
+            self.import_library(folder)
 
-    def import_library(self, folder: str, out: str) -> None:
-        from core.library import build_library, save_library
-        dialog = QProgressDialog("Importing dances…", None, 0, 100, self)
+    def import_library(self, folder: str) -> None:
+        """Import a folder of dances in a worker (every core), with a progress dialog that can cancel;
+        the built library lives in the cache, keyed by the folder's content, not in the folder."""
+        from core.library import build_library
+        cancel = threading.Event()
+        dialog = QProgressDialog("Importing dances…", "Cancel", 0, 100, self)
+        dialog.setObjectName("import-progress")
         dialog.setWindowModality(Qt.WindowModal)
+        dialog.canceled.connect(cancel.set)
         dialog.show()
 
         def work(progress):
-            lib = build_library(folder, progress=progress)
-            save_library(out, lib)
-            return lib
+            return build_library(folder, progress=progress, cancelled=cancel.is_set)
 
         def done(lib):
             dialog.close()
-            self.project.library_path = out
+            self.project.library_path = folder
             self.project._library = lib
             self.project.changed("library")
             self.candidates_of.clear()
@@ -555,9 +558,10 @@ class MainWindow(QMainWindow):
 
         def failed(message):
             dialog.close()
-            self._failed(message)
+            self.status(message) if "cancelled" in message else self._failed(message)
 
-        run_task(work, done, failed, lambda f, m: (dialog.setValue(int(f * 100)), dialog.setLabelText(m)))
+        self.import_task = run_task(work, done, failed,
+                                    lambda f, m: (dialog.setValue(int(f * 100)), dialog.setLabelText(m)))
 
     def save(self) -> bool:
         if self.project.path is None:

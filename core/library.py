@@ -23,7 +23,7 @@ import numpy as np
 
 from . import cache, checks
 from .checks import FieldError
-from .errors import ChoreoError, HierarchyMismatch, LibraryError
+from .errors import Cancelled, ChoreoError, HierarchyMismatch, LibraryError
 from .fileio import atomic_write_bytes, load_npz_mapped
 from .motion.bvh import read_bvh
 from .motion.features import intensity, kinematic_beats, link_directions, shape_descriptor
@@ -44,6 +44,7 @@ AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 # library-3: link rates at a segment's ends by one-sided differences inside it; peak-based roughness
 # library-4: each segment's 30 Tzanetakis music features and 37 perceptual motion features
 LIBRARY_VERSION = b"library-4"
+PARALLEL_FROM = 4  # files; below this, starting worker processes costs more than it saves
 Progress = Callable[[float, str], None]
 log = logging.getLogger("choreo")
 
@@ -405,12 +406,76 @@ def _dance_features(dance: Dance, segs: list[Segment], roles: dict[str, int], ba
     return out
 
 
+def _import_file(f: Path, audio: Path | None, meta: dict, ref: Skeleton, reference: str, fps: float,
+                 bpm: float | None, beats_per_bar: int | None, mirror: bool) -> list[tuple[Dance, list[Segment], dict]]:
+    """One dance file on the reference skeleton (and its mirror image), cut into bars, with their
+    features (the caller numbers the dances). Runs in a worker process."""
+    try:
+        motion = drop_static_root(read_bvh(f))
+        if (diff := ref.same_hierarchy(motion.skeleton)) is not None:
+            raise HierarchyMismatch(f"{f}: its hierarchy differs from {reference}'s: {diff}")
+        motion = _on_reference(motion, ref, fps)
+        grid, climax, rms = _dance_grid(f.name, motion, audio, meta, bpm, beats_per_bar)
+    except HierarchyMismatch:
+        raise
+    except ChoreoError as exc:
+        raise LibraryError(str(exc) if str(f) in str(exc) else f"{f}: {exc}") from None
+    roles = find_roles(ref)
+    music = song_frame_features(audio) if audio is not None else None
+    variants = [(motion, False)] + ([(mirror_motion(motion), True)] if mirror else [])
+    out = []
+    for variant, mirrored in variants:
+        dance = Dance(f.stem, variant, grid, audio is not None, mirrored, meta.get("tags", {}),
+                      music, float(meta.get("audio_offset", 0.0)))
+        segs = _cut(len(out), f.stem, grid, variant.n_frames, fps, "m" if mirrored else "")
+        if segs:
+            out.append((dance, segs, _dance_features(dance, segs, roles, climax, rms, audio)))
+    return out
+
+
+def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[], bool] | None,
+                  workers: int) -> list[list[tuple]]:
+    """``_import_file`` of every job, in order, on ``workers`` processes (in this one for a single
+    worker); Cancelled as soon as ``cancelled()`` says so between files."""
+    names = [job[0].name for job in jobs]
+    if workers <= 1:
+        results = []
+        for n, job in enumerate(jobs):
+            if cancelled is not None and cancelled():
+                raise Cancelled("the import was cancelled")
+            progress(0.9 * n / len(jobs), f"importing {names[n]}")
+            results.append(_import_file(*job))
+        return results
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    # fresh interpreters, not forks: the studio calls this from a thread of a Qt application
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_import_file, *job): n for n, job in enumerate(jobs)}
+        results: list = [None] * len(jobs)
+        pending = set(futures)
+        progress(0.0, f"importing {len(jobs)} files on {workers} processes")
+        while pending:
+            finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            if cancelled is not None and cancelled():
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise Cancelled("the import was cancelled")
+            for future in finished:
+                results[futures[future]] = future.result()  # re-raises the file's error, named
+            if finished:
+                done = len(jobs) - len(pending)
+                progress(0.9 * done / len(jobs), f"imported {done} of {len(jobs)} files")
+        return results
+
+
 def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: bool = False,
                   beats_per_bar: int | None = None, progress: Progress | None = None,
-                  use_cache: bool = True) -> Library:
+                  use_cache: bool = True, cancelled: Callable[[], bool] | None = None) -> Library:
     """Import every ``*.bvh`` of ``folder`` (see the module docstring for the format).
 
     beats_per_bar : the meter of dances whose JSON gives none; None detects it from their music
+    cancelled : asked between files; when it says True the import stops with ``Cancelled``
+
+    Folders of PARALLEL_FROM files or more are imported on every core (one process per core).
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -436,36 +501,21 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         except LibraryError:
             pass
 
-    ref: Skeleton | None = None
-    fps = 0.0
+    try:
+        first = drop_static_root(read_bvh(files[0]))
+    except ChoreoError as exc:
+        raise LibraryError(str(exc) if str(files[0]) in str(exc) else f"{files[0]}: {exc}") from None
+    ref, fps, roles = first.skeleton, first.fps, find_roles(first.skeleton)
+    jobs = [(f, audio, meta, ref, files[0].name, fps, bpm, beats_per_bar, mirror) for f, (audio, meta) in zip(files, sidecars)]
+    workers = min(os.cpu_count() or 1, len(files)) if len(files) >= PARALLEL_FROM else 1
     dances: list[Dance] = []
     segments: list[Segment] = []
     parts: list[dict[str, np.ndarray]] = []
-    for n, (f, (audio, meta)) in enumerate(zip(files, sidecars)):
-        report(0.9 * n / len(files), f"importing {f.name}")
-        try:
-            motion = drop_static_root(read_bvh(f))
-            if ref is None:
-                ref, fps = motion.skeleton, motion.fps
-                roles = find_roles(ref)
-            elif (diff := ref.same_hierarchy(motion.skeleton)) is not None:
-                raise HierarchyMismatch(f"{f}: its hierarchy differs from {files[0].name}'s: {diff}")
-            motion = _on_reference(motion, ref, fps)
-            grid, climax, rms = _dance_grid(f.name, motion, audio, meta, bpm, beats_per_bar)
-        except HierarchyMismatch:
-            raise
-        except ChoreoError as exc:
-            raise LibraryError(str(exc) if str(f) in str(exc) else f"{f}: {exc}") from None
-        music = song_frame_features(audio) if audio is not None else None
-        variants = [(motion, False)] + ([(mirror_motion(motion), True)] if mirror else [])
-        for variant, mirrored in variants:
-            dance = Dance(f.stem, variant, grid, audio is not None, mirrored, meta.get("tags", {}),
-                          music, float(meta.get("audio_offset", 0.0)))
-            segs = _cut(len(dances), f.stem, grid, variant.n_frames, fps, "m" if mirrored else "")
-            if segs:
-                dances.append(dance)
-                segments += segs
-                parts.append(_dance_features(dance, segs, roles, climax, rms, audio))
+    for result in _import_files(jobs, report, cancelled, workers):
+        for dance, segs, features in result:
+            segments += [replace(s, dance=len(dances)) for s in segs]
+            dances.append(dance)
+            parts.append(features)
     if len(segments) < 2:
         raise LibraryError(f"{folder}: yields {len(segments)} bar segments; at least 2 are needed")
     lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder),

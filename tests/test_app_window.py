@@ -206,3 +206,35 @@ def test_the_about_box_names_the_beat_tracker_licence(window, qtbot):
     if load_madmom() is not None:
         assert "CC BY-NC-SA" in box.text()
     box.accept()
+
+
+def dance_folder(tmp_path, library, n):
+    from core.motion.bvh import write_bvh
+    motion = library.dances[0].motion
+    for i in range(n):
+        write_bvh(tmp_path / f"d{i}.bvh", motion.frames(0, motion.n_frames - 20 * i))
+    (tmp_path / "d0.json").write_text(json.dumps({"bpm": 100}))
+    for i in range(1, n):
+        (tmp_path / f"d{i}.json").write_text(json.dumps({"bpm": 100}))
+    return tmp_path
+
+
+def test_importing_a_folder_keeps_the_library_in_the_cache_not_in_the_folder(window, qtbot, tmp_path):
+    folder = dance_folder(tmp_path, window.project.library, 2)
+    before = sorted(p.name for p in folder.iterdir())
+    window.import_library(str(folder))
+    qtbot.waitUntil(lambda: window.project.library_path == str(folder) and not window.busy, timeout=60000)
+    assert sorted(p.name for p in folder.iterdir()) == before  # nothing written into the user's folder
+    assert {d.name for d in window.project.library.dances} == {"d0", "d1"}
+    assert window.project.plan is not None
+
+
+def test_the_import_dialog_cancels(window, qtbot, tmp_path):
+    from PySide6.QtWidgets import QProgressDialog, QPushButton
+    folder = dance_folder(tmp_path, window.project.library, 4)
+    library = window.project.library
+    window.import_library(str(folder))
+    dialog = window.findChild(QProgressDialog, "import-progress")
+    qtbot.mouseClick(dialog.findChild(QPushButton), Qt.LeftButton)
+    qtbot.waitUntil(lambda: "cancelled" in window.statusBar().currentMessage(), timeout=60000)
+    assert window.project.library is library and window.project.library_path != str(folder)

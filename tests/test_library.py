@@ -151,3 +151,36 @@ def test_a_library_file_with_motion_missing_is_refused_not_shortened(tmp_path, d
     np.savez(tmp_path / "cut.npz", **arrays)
     with pytest.raises(LibraryError, match="damaged.*frames"):
         load_library(tmp_path / "cut.npz")
+
+
+def small_folder(tmp_path, demo_library, n=4):
+    motion = demo_library.dances[0].motion
+    for i in range(n):
+        write_bvh(tmp_path / f"d{i}.bvh", motion.frames(0, motion.n_frames - 20 * i))
+    return tmp_path
+
+
+def test_a_folder_imports_on_every_core_to_the_same_library_as_on_one(tmp_path, demo_library, monkeypatch):
+    import core.library
+    folder = small_folder(tmp_path, demo_library)
+    parallel = build_library(folder, bpm=100, use_cache=False)
+    monkeypatch.setattr(core.library, "PARALLEL_FROM", 10 ** 6)
+    serial = build_library(folder, bpm=100, use_cache=False)
+    assert [s.id for s in parallel.segments] == [s.id for s in serial.segments]
+    assert [(s.dance, s.start, s.stop) for s in parallel.segments] == [(s.dance, s.start, s.stop) for s in serial.segments]
+    assert np.array_equal(parallel.features.entry_dir, serial.features.entry_dir)
+
+
+def test_a_bad_file_imported_in_a_worker_is_named(tmp_path, demo_library):
+    folder = small_folder(tmp_path, demo_library)
+    (folder / "d2.bvh").write_text("HIERARCHY\nROOT x\n{")
+    with pytest.raises(LibraryError, match="d2.bvh"):
+        build_library(folder, bpm=100, use_cache=False)
+
+
+@pytest.mark.parametrize("files", [2, 4])
+def test_an_import_can_be_cancelled(tmp_path, demo_library, files):
+    from core.errors import Cancelled
+    folder = small_folder(tmp_path, demo_library, files)
+    with pytest.raises(Cancelled):
+        build_library(folder, bpm=100, use_cache=False, cancelled=lambda: True)
