@@ -36,9 +36,15 @@ from . import cache
 from .errors import Cancelled
 from .connect import connect_cost_matrix, connect_cost_pairs
 
-GRAPH_VERSION = b"transitions-2"  # 2: successor lists as deep as predecessor lists
-DEFAULT_K = 32  # joins per segment in every layer step
-DEEP_K = 256  # predecessors kept for the steps the first k do not prove
+GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
+DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
+
+
+def layer_k(n_segments: int) -> int:
+    """Joins per segment each layer step reads first: 32, growing with the library to 128 at
+    19,200 segments (the bigger the library, the more joins into a segment are nearly as cheap
+    as its cheapest; measured by ``benchmarks/bench_engine.py``)."""
+    return int(np.clip(n_segments // 150, 32, 128))
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 COLUMN_CACHE_BYTES = 128 << 20  # exact columns (and rows) kept, per cache
 CHEAPEST = 32  # the segments of a layer whose exact rows are used when many steps are open
@@ -146,11 +152,12 @@ class TransitionGraph:
         return self.costs.pairs(np.asarray(a, int), np.asarray(b, int))
 
 
-def graph_from_matrix(C: np.ndarray, k: int = DEFAULT_K, deep: int = DEEP_K) -> TransitionGraph:
+def graph_from_matrix(C: np.ndarray, k: int | None = None, deep: int = DEEP_K) -> TransitionGraph:
     """The graph of a dense C_connect [M, M] (small libraries, and tests that set costs by hand)."""
     C = np.asarray(C, np.float32)
     M = len(C)
-    k, deep = min(k, M - 1), min(max(deep, k), M - 1)
+    k = min(k or layer_k(M), M - 1)
+    deep = min(max(deep, k), M - 1)
     off = C.copy()
     np.fill_diagonal(off, np.inf)
     succ = np.argsort(off, axis=1, kind="stable")[:, :deep]
@@ -159,7 +166,7 @@ def graph_from_matrix(C: np.ndarray, k: int = DEFAULT_K, deep: int = DEEP_K) -> 
                            np.take_along_axis(off.T, pred, 1), k, MatrixCosts(C), complete=deep == M - 1)
 
 
-def build_graph(f, k: int = DEFAULT_K, deep: int = DEEP_K, progress: Callable[[float, str], None] | None = None,
+def build_graph(f, k: int | None = None, deep: int = DEEP_K, progress: Callable[[float, str], None] | None = None,
                 cancelled: Callable[[], bool] | None = None, workers: int | None = None) -> TransitionGraph:
     """The transition graph of library features ``f`` (``core.library.SegmentFeatures``).
 
@@ -169,7 +176,8 @@ def build_graph(f, k: int = DEFAULT_K, deep: int = DEEP_K, progress: Callable[[f
     cores by default: numpy releases the interpreter lock in its array loops).
     """
     M = len(f.duration)
-    k, deep = min(k, M - 1), min(max(deep, k), M - 1)
+    k = min(k or layer_k(M), M - 1)
+    deep = min(max(deep, k), M - 1)
     starts = list(range(0, M, ROWS_PER_BLOCK))
     succ = np.empty((M, deep), np.int32)
     succ_cost = np.empty((M, deep), np.float32)
@@ -215,19 +223,20 @@ def build_graph(f, k: int = DEFAULT_K, deep: int = DEEP_K, progress: Callable[[f
     return TransitionGraph(succ, succ_cost, pred, pred_cost, k, costs, complete=deep == M - 1)
 
 
-def graph_key(f, k: int, deep: int) -> str:
-    """The cache key of a library's graph: its join features and list lengths."""
-    parts = [GRAPH_VERSION, f"{k} {deep}".encode()]
+def graph_key(f, deep: int) -> str:
+    """The cache key of a library's graph: its join features and list length."""
+    parts = [GRAPH_VERSION, str(deep).encode()]
     parts += [np.ascontiguousarray(a, np.float64).tobytes() for a in (f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)]
     return cache.content_key(*parts)
 
 
-def cached_graph(f, k: int = DEFAULT_K, deep: int = DEEP_K, progress: Callable[[float, str], None] | None = None,
+def cached_graph(f, k: int | None = None, deep: int = DEEP_K, progress: Callable[[float, str], None] | None = None,
                  cancelled: Callable[[], bool] | None = None) -> TransitionGraph:
     """``build_graph`` through the content-keyed cache (a changed library has another key)."""
     M = len(f.duration)
-    k, deep = min(k, M - 1), min(max(deep, k), M - 1)
-    key = graph_key(f, k, deep)
+    k = min(k or layer_k(M), M - 1)
+    deep = min(max(deep, k), M - 1)
+    key = graph_key(f, deep)
     arrays = cache.load_arrays("transitions", key)
     names = ("succ", "succ_cost", "pred", "pred_cost")
     if arrays is not None:
@@ -310,9 +319,9 @@ class LayerRelaxer:
     C_connect in float32 (inf on A = B), exactly as the dense programme finds it;
     ``predecessor`` the minimising A of one B. A step runs in stages, each only
     for the segments the one before left unproved: the graph's first k joins of
-    every segment and the bound over the rest; when many are open, the exact rows
-    of the CHEAPEST cheapest segments of the layer (the bound then covers the
-    others only); the deep lists and their bound; the exact column. ``deep`` and ``fallbacks`` count the (layer, B) steps that
+    every segment and the bound over the rest; the deep lists and their bound;
+    when many are still open, the exact rows of the CHEAPEST cheapest segments of
+    the layer (the bound then covers the others only); the exact column. ``deep`` and ``fallbacks`` count the (layer, B) steps that
     needed the second and the third stage; ``layers`` and ``fallback_layers`` the
     steps and those with any exact column.
     """
@@ -353,24 +362,23 @@ class LayerRelaxer:
         open_ = np.flatnonzero(unproved if needed is None else unproved & needed)
         if not len(open_):
             return best
-        rest = cost
-        if len(open_) > CHEAPEST:
-            # a few very cheap segments (e.g. those that join a pin well) leave most steps open:
-            # their exact rows settle every join out of them, and the bound covers only the others
-            cheap = np.argpartition(cost, CHEAPEST)[:CHEAPEST]
-            self.cheapest += 1
-            via = (cost[cheap, None] + self.rows.get(cheap)[:, open_]).min(axis=0)
-            best[open_] = np.minimum(best[open_], via)
-            rest = cost.copy()
-            rest[cheap] = np.inf
-            open_ = open_[best[open_] > self.first.bound(rest, open_)]
-            if not len(open_):
-                return best
         self.deep += len(open_)
         best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_))
         if self.second.complete:
             return best
-        open_ = open_[best[open_] > self.second.bound(rest, open_)]
+        rest = cost
+        unproved = best[open_] > self.second.bound(cost, open_)
+        if unproved.sum() > CHEAPEST:
+            # a few very cheap segments (e.g. those that join a pin well) leave many steps open:
+            # their exact rows settle every join out of them, and the bound covers only the others
+            cheap = np.argpartition(cost, CHEAPEST)[:CHEAPEST]
+            self.cheapest += 1
+            open_ = open_[unproved]
+            best[open_] = np.minimum(best[open_], (cost[cheap, None] + self.rows.get(cheap)[:, open_]).min(axis=0))
+            rest = cost.copy()
+            rest[cheap] = np.inf
+            unproved = best[open_] > self.second.bound(rest, open_)
+        open_ = open_[unproved]
         if len(open_):
             self.fallbacks += len(open_)
             self.fallback_layers += 1

@@ -150,7 +150,7 @@ def test_the_graph_is_cached_by_content_and_a_damaged_entry_is_rebuilt(caplog):
     first = cached_graph(f, k=5, deep=10)
     from core import cache
     from core.transitions import graph_key
-    key = graph_key(f, 5, 10)
+    key = graph_key(f, 10)
     assert cache.load_arrays("transitions", key) is not None
     again = cached_graph(f, k=5, deep=10)
     assert np.array_equal(first.pred, again.pred)
@@ -160,7 +160,7 @@ def test_the_graph_is_cached_by_content_and_a_damaged_entry_is_rebuilt(caplog):
     assert "damaged" in caplog.text
     assert np.array_equal(rebuilt.succ, first.succ)
     other = random_library(200, seed=9).features  # another library, another key
-    assert graph_key(other, 5, 10) != key
+    assert graph_key(other, 10) != key
 
 
 def test_building_the_graph_can_be_cancelled():

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fill import fits_stretch, stretch_factors
-from ..transitions import DEFAULT_K, library_graph
+from ..transitions import DEEP_K, library_graph
 from ..library import Library
 from ..music.features import beat_windows, song_tzanetakis
 from ..plan import Placement, Plan
@@ -95,7 +95,7 @@ class FeatureMatching(Method):
                "dance whose features follow the music as the library's own dances do.")
     PARAMETERS = (
         Parameter("successors", 20, "edges of the motion graph: best successors per segment", low=1,
-                  high=DEFAULT_K),
+                  high=DEEP_K),
         Parameter("beam", 64, "partial sequences kept per bar by the beam", low=1),
         Parameter("keep", 20, "complete sequences kept for the correlation rerank", low=1),
         Parameter("search_nodes", 2000, "expansions of the branch and bound after the beam", low=0),
