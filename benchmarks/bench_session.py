@@ -1,11 +1,13 @@
 """A long editing session on the Project document: memory at the start and the end, printed as JSON.
 
-    python benchmarks/bench_session.py [--cycles N]
+    python benchmarks/bench_session.py [--cycles N] [--stitch]
 
 Each cycle is what a user does to one bar: a feedback round, a like, Set (a pin),
 Generate (once every segment has been shown for a bar, its rounds come back empty and
 the like and pin go to the bar's current segment). The undo history keeps its last 500 steps and the fill its last 64
-solved runs, so memory must level off instead of growing with the cycles.
+solved runs, so memory must level off instead of growing with the cycles. With ``--stitch`` each
+cycle also stitches the dance, as the studio does before the viewport shows it, and the mean
+milliseconds of each stage (search, pin + generate, stitch) are printed.
 """
 from __future__ import annotations
 
@@ -28,21 +30,33 @@ def main() -> None:
     p._library = load_library(demo_library_path())
     p.generate()
     tracemalloc.start()
+    stitch = "--stitch" in sys.argv
     marks = {}
+    stages = {"search": 0.0, "pin_and_generate": 0.0, "stitch": 0.0}
     t0 = time.perf_counter()
     for i in range(cycles):
         q = i % p.song.n_bars
+        t = time.perf_counter()
         shown = p.search(q).candidates  # empty once every segment has been shown for the bar
+        stages["search"] += time.perf_counter() - t
         seg = p.library.segments[shown[0]].id if shown else p.bar_placement(q).segment
         p.history.push(toggle_like(p, q, seg))
+        t = time.perf_counter()
         p.history.push(set_pin(p, q, seg))
         p.generate()
+        stages["pin_and_generate"] += time.perf_counter() - t
+        if stitch:
+            t = time.perf_counter()
+            p.dance()
+            stages["stitch"] += time.perf_counter() - t
         if i in (99, cycles // 2, cycles - 1):
             marks[i + 1] = round(tracemalloc.get_traced_memory()[0] / 2 ** 20, 2)
     peak = tracemalloc.get_traced_memory()[1]
     print(json.dumps({"cycles": cycles, "seconds": round(time.perf_counter() - t0, 1),
                       "traced_mb_after_cycles": marks, "peak_traced_mb": round(peak / 2 ** 20, 2),
-                      "undo_steps_kept": len(p.history.done), "fill_runs_cached": len(p.method_object()._filler._runs)},
+                      "undo_steps_kept": len(p.history.done), "fill_runs_cached": len(p.method_object()._filler._runs),
+                      "mean_ms_per_cycle": {k: round(1000 * v / cycles, 1) for k, v in stages.items() if stitch or k != "stitch"},
+                      "bars": p.song.n_bars, "segments": len(p.library)},
                      indent=2))
 
 

@@ -44,7 +44,9 @@ AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 # library-3: link rates at a segment's ends by one-sided differences inside it; peak-based roughness
 # library-4: each segment's 30 Tzanetakis music features and 37 perceptual motion features
 LIBRARY_VERSION = b"library-4"
-PARALLEL_FROM = 4  # files; below this, starting worker processes costs more than it saves
+# files; below this, starting worker processes (about 4 s each for their imports and librosa's
+# just-in-time compilation) costs more than it saves: the 8-file demo takes 6.6 s in one process, 7.1 s in two
+PARALLEL_FROM = 16
 Progress = Callable[[float, str], None]
 log = logging.getLogger("choreo")
 
@@ -433,6 +435,13 @@ def _import_file(f: Path, audio: Path | None, meta: dict, ref: Skeleton, referen
     return out
 
 
+def _worker_start() -> None:
+    """In an import worker: processes the analysis starts (madmom's RNN pool) fork from it, as
+    they would from a plain process; spawned ones would import madmom without its version shim."""
+    import multiprocessing
+    multiprocessing.set_start_method("fork", force=True)
+
+
 def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[], bool] | None,
                   workers: int) -> list[list[tuple]]:
     """``_import_file`` of every job, in order, on ``workers`` processes (in this one for a single
@@ -449,7 +458,8 @@ def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[],
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     # fresh interpreters, not forks: the studio calls this from a thread of a Qt application
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_worker_start) as pool:
         futures = {pool.submit(_import_file, *job): n for n, job in enumerate(jobs)}
         results: list = [None] * len(jobs)
         pending = set(futures)

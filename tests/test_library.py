@@ -163,6 +163,7 @@ def small_folder(tmp_path, demo_library, n=4):
 def test_a_folder_imports_on_every_core_to_the_same_library_as_on_one(tmp_path, demo_library, monkeypatch):
     import core.library
     folder = small_folder(tmp_path, demo_library)
+    monkeypatch.setattr(core.library, "PARALLEL_FROM", 2)
     parallel = build_library(folder, bpm=100, use_cache=False)
     monkeypatch.setattr(core.library, "PARALLEL_FROM", 10 ** 6)
     serial = build_library(folder, bpm=100, use_cache=False)
@@ -171,16 +172,20 @@ def test_a_folder_imports_on_every_core_to_the_same_library_as_on_one(tmp_path, 
     assert np.array_equal(parallel.features.entry_dir, serial.features.entry_dir)
 
 
-def test_a_bad_file_imported_in_a_worker_is_named(tmp_path, demo_library):
+def test_a_bad_file_imported_in_a_worker_is_named(tmp_path, demo_library, monkeypatch):
+    import core.library
+    monkeypatch.setattr(core.library, "PARALLEL_FROM", 2)
     folder = small_folder(tmp_path, demo_library)
     (folder / "d2.bvh").write_text("HIERARCHY\nROOT x\n{")
     with pytest.raises(LibraryError, match="d2.bvh"):
         build_library(folder, bpm=100, use_cache=False)
 
 
-@pytest.mark.parametrize("files", [2, 4])
-def test_an_import_can_be_cancelled(tmp_path, demo_library, files):
+@pytest.mark.parametrize("parallel_from", [2, 10 ** 6])
+def test_an_import_can_be_cancelled(tmp_path, demo_library, parallel_from, monkeypatch):
+    import core.library
     from core.errors import Cancelled
-    folder = small_folder(tmp_path, demo_library, files)
+    monkeypatch.setattr(core.library, "PARALLEL_FROM", parallel_from)
+    folder = small_folder(tmp_path, demo_library)
     with pytest.raises(Cancelled):
         build_library(folder, bpm=100, use_cache=False, cancelled=lambda: True)
