@@ -7,7 +7,8 @@ Generate (once every segment has been shown for a bar, its rounds come back empt
 the like and pin go to the bar's current segment). The undo history keeps its last 500 steps and the fill its last 64
 solved runs, so memory must level off instead of growing with the cycles. With ``--stitch`` each
 cycle also stitches the dance, as the studio does before the viewport shows it, and the mean
-milliseconds of each stage (search, pin + generate, stitch) are printed.
+milliseconds of each stage (search, pin + generate, stitch) are printed; memory is then not
+traced (tracing slows every allocation).
 """
 from __future__ import annotations
 
@@ -29,8 +30,9 @@ def main() -> None:
     p = Project(song_path=str(demo_song()))
     p._library = load_library(demo_library_path())
     p.generate()
-    tracemalloc.start()
     stitch = "--stitch" in sys.argv
+    if not stitch:
+        tracemalloc.start()
     marks = {}
     stages = {"search": 0.0, "pin_and_generate": 0.0, "stitch": 0.0}
     t0 = time.perf_counter()
@@ -49,9 +51,9 @@ def main() -> None:
             t = time.perf_counter()
             p.dance()
             stages["stitch"] += time.perf_counter() - t
-        if i in (99, cycles // 2, cycles - 1):
+        if not stitch and i in (99, cycles // 2, cycles - 1):
             marks[i + 1] = round(tracemalloc.get_traced_memory()[0] / 2 ** 20, 2)
-    peak = tracemalloc.get_traced_memory()[1]
+    peak = tracemalloc.get_traced_memory()[1] if not stitch else 0
     print(json.dumps({"cycles": cycles, "seconds": round(time.perf_counter() - t0, 1),
                       "traced_mb_after_cycles": marks, "peak_traced_mb": round(peak / 2 ** 20, 2),
                       "undo_steps_kept": len(p.history.done), "fill_runs_cached": len(p.method_object()._filler._runs),

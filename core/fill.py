@@ -244,7 +244,7 @@ class Filler:
             return children
 
         heap = [root]
-        budget = int(np.clip(REPEAT_SEARCH_WORK / self.relaxer.n_edges, 2 * K, 2000 * K))
+        budget = int(np.clip(REPEAT_SEARCH_WORK / self.relaxer.n_edges, 2 * K, 8 * K))
         while heap and work < budget:
             entry = heapq.heappop(heap)
             found = repetition_violation(entry[3], pinned, *rule, every_choice=True)
