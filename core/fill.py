@@ -37,9 +37,11 @@ DEFAULT_STRETCH_WEIGHT = 0.2
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
 DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twice
-# the exact search under the repetition rule may spend about this many graph-edge steps of the
-# dynamic programme (2 to 2,000 passes over the song; about 0.2 s at 2,000 segments on 2 cores)
-REPEAT_SEARCH_WORK = 6e7
+# the exact search under the repetition rule may spend about this much work, in graph edges read
+# by layer steps, a step's fixed cost counting as STEP_OVERHEAD edges (2 to 2,000 passes over the
+# song; about 0.1 s on 2 cores at any library size, where its lower limit allows)
+REPEAT_SEARCH_WORK = 3e7
+STEP_OVERHEAD = 20_000
 
 
 def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
@@ -182,7 +184,7 @@ class Filler:
         minimum. A branch's own tables are its parent's, recomputed only between
         its ban and the bars its own branches need. The cheapest branch is expanded
         next; the first that keeps the rule is the exact optimum under it. Past the
-        budget (REPEAT_SEARCH_WORK edge steps, 2 to 2,000 passes over the song's
+        budget (REPEAT_SEARCH_WORK, 2 to 2,000 passes over the song's
         bars), the cheapest open branch is carried on greedily: each next break
         mended by its cheapest branch; the benchmark measures the gap to brute
         force.
@@ -244,7 +246,7 @@ class Filler:
             return children
 
         heap = [root]
-        budget = int(np.clip(REPEAT_SEARCH_WORK / self.relaxer.n_edges, 2 * K, 8 * K))
+        budget = int(np.clip(REPEAT_SEARCH_WORK / (self.relaxer.n_edges + STEP_OVERHEAD), 2 * K, 2000 * K))
         while heap and work < budget:
             entry = heapq.heappop(heap)
             found = repetition_violation(entry[3], pinned, *rule, every_choice=True)
