@@ -29,18 +29,12 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
                      vz + w * tz + ux * ty - uy * tx], axis=-1)
 
 
-def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
-    """World rotations and positions of every joint.
+def _forward_kinematics(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """World quaternions [T, J, 4] and positions [T, J, 3] of every joint.
 
     Quaternion products run in numpy over all frames of one joint at a time
     (scipy's Rotation costs more in its per-call checks than in the arithmetic
-    for the short clips the stitcher measures).
-
-    Returns
-    -------
-    rotations : Rotation of shape [T * J], frame-major (reshape with index t * J + j)
-    positions : float array [T, J, 3], in the motion's units
-    """
+    for the short clips the stitcher measures)."""
     T, J = motion.n_frames, motion.skeleton.n_joints
     parents = motion.skeleton.parents
     local = np.asarray(motion.rotations, float)
@@ -56,12 +50,24 @@ def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
         else:
             quats[:, j] = quat_multiply(quats[:, p], local[:, j])
             positions[:, j] = positions[:, p] + quat_rotate(quats[:, p], motion.translations[:, j])
+    return quats, positions
+
+
+def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
+    """World rotations and positions of every joint.
+
+    Returns
+    -------
+    rotations : Rotation of shape [T * J], frame-major (reshape with index t * J + j)
+    positions : float array [T, J, 3], in the motion's units
+    """
+    quats, positions = _forward_kinematics(motion)
     return Rotation.from_quat(quats.reshape(-1, 4)), positions
 
 
 def joint_positions(motion: Motion) -> np.ndarray:
     """World positions [T, J, 3] of every joint."""
-    return global_transforms(motion)[1]
+    return _forward_kinematics(motion)[1]
 
 
 def end_site_positions(motion: Motion) -> dict[int, np.ndarray]:
