@@ -214,15 +214,24 @@ class Filler:
             segments = self._solve_pinned(pins, {})
         except LibraryError:
             raise LibraryError("no admissible sequence of segments fills the song between its pins") from None
-        # entries: (cost, order, bans, segments, tables by run of the parent, bans not yet in those tables)
+        # entries: (cost, order, bans, segments or the recipe for them, tables by run of the parent,
+        # bans not yet in those tables); a branch's path is recovered only when it is taken
         root = (self.cost_terms(segments, pinned)[3], 0, {}, segments, {}, ())
         seen = {key_of({})}
         work = 0
 
-        def expand(entry, found) -> list[tuple]:
-            """The branches of ``entry`` that mend its first break ``found``, each solved exactly."""
+        def segments_of(entry) -> np.ndarray:
+            if isinstance(entry[3], np.ndarray):
+                return entry[3]
+            parent, run, q, m = entry[3]
+            trial = parent.copy()
+            trial[run[0]:run[1]] = entry[4][run].best_avoiding(self, q, m)
+            return trial
+
+        def expand(entry, segments, found) -> list[tuple]:
+            """The branches of ``entry`` that mend its first break ``found``, each costed exactly."""
             nonlocal work
-            cost, _, banned, segments, inherited, pending = entry
+            cost, _, banned, _, inherited, pending = entry
             tables = dict(inherited)
             for run in {run_of[q] for q, _ in found}:
                 inside = [q for q, _ in found if run[0] <= q < run[1]]
@@ -237,32 +246,36 @@ class Filler:
                     continue
                 seen.add(key_of(child))
                 run = run_of[q]
-                path = tables[run].best_avoiding(self, q, m)
-                if path is None:
+                through = tables[run].through(q)
+                best_run = float(through.min())
+                through[m] = np.inf
+                branch = float(through.min())
+                if not np.isfinite(branch):
                     continue  # no admissible sequence with these bans
-                trial = segments.copy()
-                trial[run[0]:run[1]] = path
-                children.append((self.cost_terms(trial, pinned)[3], len(seen), child, trial, tables, ((q, m),)))
+                children.append((cost + branch - best_run, len(seen), child, (segments, run, q, m), tables, ((q, m),)))
             return children
 
         heap = [root]
         budget = int(np.clip(REPEAT_SEARCH_WORK / (self.relaxer.n_edges + STEP_OVERHEAD), 2 * K, 2000 * K))
         while heap and work < budget:
             entry = heapq.heappop(heap)
-            found = repetition_violation(entry[3], pinned, *rule, every_choice=True)
+            segments = segments_of(entry)
+            found = repetition_violation(segments, pinned, *rule, every_choice=True)
             if found is None:
-                return self.plan_of(entry[3], pinned)
-            for child in expand(entry, found):
+                return self.plan_of(segments, pinned)
+            for child in expand(entry, segments, found):
                 heapq.heappush(heap, child)
         # out of budget: from the cheapest open branch, mend each next break by its cheapest branch
         entry = heap[0] if heap else root
+        segments = segments_of(entry)
         for _ in range(K * max(self.repeat_window, self.repeat_run, 1)):
-            found = repetition_violation(entry[3], pinned, *rule, every_choice=True)
-            children = expand(entry, found) if found is not None else []
+            found = repetition_violation(segments, pinned, *rule, every_choice=True)
+            children = expand(entry, segments, found) if found is not None else []
             if not children:
                 break
             entry = min(children)
-        return self.plan_of(entry[3], pinned)
+            segments = segments_of(entry)
+        return self.plan_of(segments, pinned)
 
     def _free_runs(self, pins: dict[int, int]) -> list[tuple[int, int, int | None, int | None]]:
         """(first bar, end bar, pinned segment before, after) of each run of free bars."""
@@ -387,6 +400,11 @@ class RunTables:
         for j in range(i, 0, -1):
             path[j - 1] = relaxer.predecessor(self.forward(j - 1), path[j], self.arrive[j, path[j]])
         return path
+
+    def through(self, bar: int) -> np.ndarray:
+        """[M] least cost of the whole run with each segment at ``bar`` (extended through it)."""
+        i = bar - self.first
+        return self.forward(i) + self.leave[i]
 
     def best_avoiding(self, filler: "Filler", bar: int, segment: int) -> np.ndarray | None:
         """The run's cheapest path that does not put ``segment`` on ``bar`` (None if there is none;
