@@ -480,7 +480,20 @@ class MainWindow(QMainWindow):
         for path in self.settings.value("recent", []) or []:
             self._action(self.recent_menu, path, lambda _=False, p=path: self.open_path(p))
 
+    def maybe_save(self) -> bool:
+        """Before the document is replaced or the window closes: True to go on (saved, or the
+        changes discarded), False when the user cancels or the save fails."""
+        if self.undo.isClean():
+            return True
+        box = QMessageBox(QMessageBox.Question, "Choreo Studio", "Save the changes to this project?",
+                          QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel, self)
+        box.setObjectName("unsaved-changes")
+        answer = box.exec()
+        return answer == QMessageBox.Discard or (answer == QMessageBox.Save and self.save())
+
     def open_path(self, path: str) -> None:
+        if not self.maybe_save():
+            return
         try:
             project = Project.load(path) if path.endswith(".choreo") else Project(song_path=path)
         except ChoreoError as exc:
@@ -520,7 +533,7 @@ class MainWindow(QMainWindow):
 
     def open_song(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "Open song", "", "Audio (*.wav *.flac *.ogg *.mp3 *.m4a)")
-        if path:
+        if path and self.maybe_save():
             self.replace_project(Project(song_path=path, library_path=self.project.library_path), remember=path)
 
     def open_project(self) -> None:
@@ -643,12 +656,9 @@ class MainWindow(QMainWindow):
         self.video_task = run_task(work, done, failed, lambda f, m: dialog.setValue(int(f * 1000)))
 
     def closeEvent(self, event) -> None:
-        if not self.undo.isClean():
-            answer = QMessageBox.question(self, "Choreo Studio", "Save the changes to this project?",
-                                          QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel)
-            if answer == QMessageBox.Cancel or (answer == QMessageBox.Save and not self.save()):
-                event.ignore()
-                return
+        if not self.maybe_save():
+            event.ignore()
+            return
         self.player.stop()
         autosave_path(self.project).unlink(missing_ok=True)
         event.accept()

@@ -238,3 +238,37 @@ def test_the_import_dialog_cancels(window, qtbot, tmp_path):
     qtbot.mouseClick(dialog.findChild(QPushButton), Qt.LeftButton)
     qtbot.waitUntil(lambda: "cancelled" in window.statusBar().currentMessage(), timeout=60000)
     assert window.project.library is library and window.project.library_path != str(folder)
+
+
+def answer_when_asked(qtbot, button):
+    """Click ``button`` of the unsaved-changes question as soon as it shows (it is modal)."""
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication, QMessageBox
+
+    def click():
+        box = QApplication.activeModalWidget()
+        if isinstance(box, QMessageBox) and box.objectName() == "unsaved-changes":
+            qtbot.mouseClick(box.button(button), Qt.LeftButton)
+        else:
+            QTimer.singleShot(50, click)
+    QTimer.singleShot(50, click)
+
+
+@pytest.mark.parametrize("answer", ["cancel", "discard"])
+def test_opening_a_recent_file_over_unsaved_changes_asks_first(window, qtbot, demo_song_path, answer):
+    from PySide6.QtWidgets import QMessageBox
+    w = window
+    w._remember(str(demo_song_path))
+    w.select_bar(1)
+    qtbot.mouseClick(w.grid.cells[0].view, Qt.LeftButton)  # a like: an unsaved change
+    assert not w.undo.isClean()
+    before = w.project
+    recent = next(a for a in w.recent_menu.actions() if a.text() == str(demo_song_path))
+    answer_when_asked(qtbot, QMessageBox.Cancel if answer == "cancel" else QMessageBox.Discard)
+    recent.trigger()
+    if answer == "cancel":
+        assert w.project is before and w.project.likes  # nothing replaced, the like kept
+        w.undo.setClean()  # pytest-qt closes the window before the fixture could
+    else:
+        qtbot.waitUntil(lambda: w.project is not before and w.ready, timeout=60000)
+        assert w.project.likes == {} and w.undo.isClean()
