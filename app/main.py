@@ -30,20 +30,36 @@ def make_project(path: str | None):
     return Project(song_path=path)
 
 
+# what the user edits in a document (not its file names or the plan the engine derives)
+EDIT_FIELDS = ("grid", "pins", "likes", "feedback", "search", "method", "method_parameters", "tags")
+
+
 def recover(project, parent):
-    """Offer the autosaved copy of ``project`` when one survived a crash."""
+    """Offer the autosaved copy of ``project`` when one survived a crash, holds edits the
+    document does not, and is newer than the document's last save; otherwise drop it."""
     from PySide6.QtWidgets import QMessageBox
+    from core.errors import ChoreoError
     from core.project import Project
     from .window import autosave_path
     saved = autosave_path(project)
     if not saved.is_file():
         return project
+    document = Path(project.path) if project.path else None
+    try:
+        recovered = Project.load(saved)
+    except ChoreoError:
+        recovered = None  # a damaged autosave has nothing to offer
+    edits = lambda p: {k: p.to_json()[k] for k in EDIT_FIELDS}
+    if recovered is None or edits(recovered) == edits(project) or \
+            document is not None and document.is_file() and saved.stat().st_mtime <= document.stat().st_mtime:
+        saved.unlink(missing_ok=True)
+        return project
     answer = QMessageBox.question(parent, "Choreo Studio",
-                                  f"An autosaved copy of {saved.stem} from an earlier session exists. Recover it?")
+                                  f"{Path(project.path or project.song_path).name} has unsaved changes from an "
+                                  "earlier session that did not close. Recover them?")
     if answer != QMessageBox.Yes:
         saved.unlink(missing_ok=True)
         return project
-    recovered = Project.load(saved)
     recovered.path = project.path
     return recovered
 

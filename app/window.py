@@ -42,8 +42,12 @@ class DocCommand(QUndoCommand):
 
 
 def autosave_path(project: Project) -> Path:
-    name = Path(project.path or project.song_path).stem
-    return cache_dir() / "autosave" / f"{name}.choreo"
+    """Where the document's autosave goes: named after its file, keyed by the file's full path
+    (two documents of one name never share one)."""
+    import hashlib
+    document = Path(project.path or project.song_path).resolve()
+    digest = hashlib.sha1(str(document).encode()).hexdigest()[:10]
+    return cache_dir() / "autosave" / f"{document.stem}-{digest}.choreo"
 
 
 class MainWindow(QMainWindow):

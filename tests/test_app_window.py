@@ -272,3 +272,51 @@ def test_opening_a_recent_file_over_unsaved_changes_asks_first(window, qtbot, de
     else:
         qtbot.waitUntil(lambda: w.project is not before and w.ready, timeout=60000)
         assert w.project.likes == {} and w.undo.isClean()
+
+
+def test_an_autosave_without_edits_or_older_than_the_save_is_not_offered(qtbot, tmp_path, demo_song_path):
+    import os
+    from app.main import recover
+    from app.window import autosave_path
+    from core.project import Project
+    song_only = Project(song_path=str(demo_song_path))
+    untouched = autosave_path(song_only)
+    Project(song_path=str(demo_song_path)).save(untouched)  # an autosave holding no edit
+    assert recover(song_only, None) is song_only and not untouched.exists()  # no question asked
+
+    document = tmp_path / "dance.choreo"
+    Project(song_path=str(demo_song_path)).save(document)
+    project = Project.load(document)
+    edited = Project.load(document)
+    edited.pins = {3: "x:1"}
+    stale = autosave_path(project)
+    edited.save(stale)
+    os.utime(stale, (document.stat().st_mtime - 60,) * 2)  # the document was saved after it
+    assert recover(project, None) is project and not stale.exists()
+
+
+def test_an_autosave_with_newer_edits_is_offered_and_recovered(qtbot, tmp_path, demo_song_path):
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication, QMessageBox
+    from app.main import recover
+    from app.window import autosave_path
+    from core.project import Project
+    document = tmp_path / "dance.choreo"
+    Project(song_path=str(demo_song_path)).save(document)
+    project = Project.load(document)
+    edited = Project.load(document)
+    edited.likes = {2: ["x:1"]}
+    edited.save(autosave_path(project))
+    asked = []
+
+    def yes():
+        box = QApplication.activeModalWidget()
+        if isinstance(box, QMessageBox):
+            asked.append(box.text())
+            qtbot.mouseClick(box.button(QMessageBox.Yes), Qt.LeftButton)
+        else:
+            QTimer.singleShot(50, yes)
+    QTimer.singleShot(50, yes)
+    recovered = recover(project, None)
+    assert asked and "dance.choreo" in asked[0]
+    assert recovered.likes == {2: ["x:1"]} and recovered.path == str(document)
