@@ -211,7 +211,7 @@ class Filler:
             return frozenset((q, m) for q, ms in banned.items() for m in ms)
 
         try:
-            segments = self._solve_pinned(pins, {})
+            segments = self._solve_pinned(pins)
         except LibraryError:
             raise LibraryError("no admissible sequence of segments fills the song between its pins") from None
         # entries: (cost, order, bans, segments or the recipe for them, tables by run of the parent,
@@ -304,17 +304,13 @@ class Filler:
         """[M, 2] (dance, bar) of each segment: consecutive bars of one dance follow each other."""
         return np.array([[s.dance, s.bar] for s in self.lib.segments])
 
-    def _solve_pinned(self, pins: dict[int, int], banned: dict[int, set[int]]) -> np.ndarray:
-        K = self.n_bars
-        segments = np.empty(K, dtype=int)
-        fixed = sorted(pins)
-        bounds = [-1] + fixed + [K]
-        for lo, hi in zip(bounds[:-1], bounds[1:]):
-            if hi < K:
-                segments[hi] = pins[hi]
-            if hi - lo > 1:
-                path, _ = self._solve_run(lo + 1, hi, pins.get(lo), pins.get(hi), banned)
-                segments[lo + 1:hi] = path
+    def _solve_pinned(self, pins: dict[int, int]) -> np.ndarray:
+        """The exact fill with ``pins`` and no repetition rule, one cached run at a time."""
+        segments = np.empty(self.n_bars, dtype=int)
+        for q, m in pins.items():
+            segments[q] = m
+        for a, b, left, right in self._free_runs(pins):
+            segments[a:b] = self._solve_run(a, b, left, right)[0]
         return segments
 
     def cost_terms(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> tuple[np.ndarray, ...]:
@@ -422,30 +418,6 @@ class RunTables:
         for j in range(i, n - 1):
             path[j + 1] = reverse.predecessor(self.nodes[j + 1] + self.leave[j + 1], path[j], self.leave[j, path[j]])
         return path
-
-
-def repetition_breaks(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,
-                      run: int) -> list[tuple[int, int]]:
-    """Every (bar, segment) that repeats an earlier bar against the rule of ``repetition_violation``
-    (the later, free side of each repeat)."""
-    out = []
-    last: dict[int, int] = {}
-    for q, m in enumerate(segments):
-        p = last.get(int(m))
-        if p is not None and q - p < window and q not in pinned:
-            out.append((q, int(m)))
-        last[int(m)] = q
-    if run >= 2:
-        seen: set[tuple] = set()
-        src = source[np.asarray(segments)]
-        follows = (src[1:, 0] == src[:-1, 0]) & (src[1:, 1] == src[:-1, 1] + 1)
-        for q in range(run - 1, len(segments)):
-            if follows[q - run + 1:q].all():
-                key = tuple(int(m) for m in segments[q - run + 1:q + 1])
-                if key in seen and q not in pinned:
-                    out.append((q, int(segments[q])))
-                seen.add(key)
-    return out
 
 
 def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,

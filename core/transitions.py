@@ -345,10 +345,6 @@ class LayerRelaxer:
     def n_edges(self) -> int:
         return len(self.first.src)
 
-    def unlisted_bound(self, cost: np.ndarray) -> np.ndarray:
-        """[M] a lower bound on cost[A] + w(A, B) over every join (A, B) the first k lists leave out."""
-        return self.first.bound(np.asarray(cost, np.float32))
-
     def relax(self, cost: np.ndarray, needed: np.ndarray | None = None) -> np.ndarray:
         """best [M] = min_A cost[A] + w(A, B) for the layer costs ``cost`` [M]; with ``needed`` [M]
         bool, only those entries are exact (the others are the listed minimum, an upper bound: e.g.
