@@ -1,17 +1,17 @@
-"""The sparse transition graph: each segment's k cheapest successors and predecessors by C_connect.
+"""The sparse transition graph: each segment's cheapest successors and predecessors by C_connect.
 
 A library of M segments has M^2 joins, too many to hold once M reaches tens of
 thousands (20,000 segments: 1.6 GB as float32). The fill needs far fewer: at a
-join into segment B, the cheapest way in is almost always from one of B's few
-cheapest predecessors. The graph keeps, per segment, its k cheapest successors
-and predecessors (computed once per library in row blocks on every core, kept
-in the content-keyed cache), and ``LayerRelaxer`` turns them into an exact step
-of the fill's dynamic programme:
+join into segment B, the cheapest way in is almost always from one of B's
+cheapest predecessors. The graph keeps, per segment, its DEEP_K cheapest
+successors and predecessors (computed once per library in row blocks on every
+core, kept in the content-keyed cache), and ``LayerRelaxer`` turns them into an
+exact step of the fill's dynamic programme:
 
     best(B) = min_A cost(A) + beta C(A, B)
 
-is taken over the listed in-edges of B (B's own predecessors and every A that
-lists B as a successor). Any join left out lists neither end, so
+is first taken over B's listed in-edges (its k cheapest predecessors and every A
+listing B among its k cheapest successors). Any join left out lists neither end, so
 
     C(A, B) >= max(floor_in(B), floor_out(A))
 
@@ -19,8 +19,9 @@ with floor_in(B) the k-th cheapest join into B and floor_out(A) the k-th
 cheapest out of A. The least cost over unlisted joins is therefore at least
 min_A cost(A) + beta max(floor_in(B), floor_out(A)), which sorting A by
 floor_out turns into one prefix and one suffix minimum per layer. Where the
-listed minimum does not beat that bound, B's exact minimum is computed over the
-A that could still beat it (the fall-back), so every step is exact.
+listed minimum does not beat that bound, the same is done with the deep lists,
+then with the exact rows of the layer's cheapest segments, and last with B's
+exact column, so every step is exact.
 """
 from __future__ import annotations
 
@@ -38,6 +39,10 @@ from .connect import connect_cost_matrix, connect_cost_pairs
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
+ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
+COLUMN_CACHE_BYTES = 128 << 20  # exact columns (and rows) kept, per cache
+CHEAPEST = 32  # the segments of a layer whose exact rows are used when many steps are open
+log = logging.getLogger("choreo")
 
 
 def layer_k(n_segments: int) -> int:
@@ -45,10 +50,7 @@ def layer_k(n_segments: int) -> int:
     19,200 segments (the bigger the library, the more joins into a segment are nearly as cheap
     as its cheapest; measured by ``benchmarks/bench_engine.py``)."""
     return int(np.clip(n_segments // 150, 32, 128))
-ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
-COLUMN_CACHE_BYTES = 128 << 20  # exact columns (and rows) kept, per cache
-CHEAPEST = 32  # the segments of a layer whose exact rows are used when many steps are open
-log = logging.getLogger("choreo")
+
 
 
 class FeatureCosts:
