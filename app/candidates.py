@@ -78,13 +78,21 @@ class CandidateGrid(QWidget):
         for w in (self.search, self.set_button, self.minus, self.plus):
             w.setEnabled(on)
 
-    def show_candidates(self, bar: int, round_index: int, diversity: float, ids: list[str], clips: list,
-                        liked: list[str]) -> None:
-        """``clips``: (skeleton, positions [T, J, 3], fps) of each candidate, resized to the bar."""
+    def clear(self) -> None:
+        """No bar's candidates: after a new song, library, grid or method they would be stale."""
         for cell in self.cells:
             self.grid.removeWidget(cell)
             cell.deleteLater()
         self.cells = []
+        self.selected = None
+        self.title.setText("Select a bar on the timeline")
+        self.info.setText("")
+        self.enable(False)
+
+    def show_candidates(self, bar: int, round_index: int, diversity: float, ids: list[str], clips: list,
+                        liked: list[str]) -> None:
+        """``clips``: (skeleton, positions [T, J, 3], fps) of each candidate, resized to the bar."""
+        self.clear()
         columns = 2 if len(ids) <= 4 else 3
         for i, (segment_id, (skeleton, positions, fps)) in enumerate(zip(ids, clips)):
             cell = CandidateCell(i, self)

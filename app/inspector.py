@@ -2,11 +2,22 @@
 the fill's parameters, and the quality report of the current dance."""
 from __future__ import annotations
 
-from PySide6.QtCore import Signal
+from PySide6.QtCore import QEvent, QObject, Qt, Signal
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QHBoxLayout, QLabel, QPushButton,
                                QSpinBox, QVBoxLayout, QWidget)
 
-from core.methods import METHODS
+from core.methods import DEFAULT_METHOD, METHODS, method_class
+from core.search import DEFAULT_RHO
+
+
+class TypingKeys(QObject):
+    """Keeps plain keys (digits, Return, arrows, letters) in an editor while the user types in it,
+    instead of letting the window's single-key shortcuts take them."""
+
+    def eventFilter(self, watched, event) -> bool:
+        if event.type() == QEvent.ShortcutOverride and not event.modifiers() & (Qt.ControlModifier | Qt.AltModifier):
+            event.accept()
+        return False
 
 
 class Inspector(QWidget):
@@ -16,6 +27,7 @@ class Inspector(QWidget):
     parametersChanged = Signal(dict)
     methodChanged = Signal(str)
     tagsChanged = Signal(dict)
+    editingDone = Signal()  # Return in an editor: the window takes the keyboard back
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
@@ -32,7 +44,7 @@ class Inspector(QWidget):
         self.tags = QComboBox()
         self.tags.setToolTip("Search and generate only with dances that carry this tag in their JSON")
         self.tags.activated.connect(lambda i: self.tagsChanged.emit(self.tags.itemData(i) or {}))
-        self.fields = {k: QLabel("-") for k in ("bar", "segment", "dance", "connect", "music", "stretch",
+        self.fields = {k: QLabel("") for k in ("bar", "segment", "dance", "connect", "music", "stretch",
                                                 "tempo", "meter", "beats", "bars")}
         form = QFormLayout()
         form.addRow("Method:", self.method)
@@ -40,7 +52,11 @@ class Inspector(QWidget):
         for k, label in self.fields.items():
             form.addRow(k.capitalize() + ":", label)
         self.meter = QSpinBox()
-        self.meter.setRange(2, 12)
+        # blank and disabled until a song is analysed: there is no meter to show yet
+        self.meter.setRange(1, 12)
+        self.meter.setSpecialValueText(" ")
+        self.meter.setValue(1)
+        self.meter.setEnabled(False)
         self.meter.setToolTip("Beats per bar (the detected meter unless you set one)")
         self._meter_shown = None
         self.meter.editingFinished.connect(self._commit_meter)
@@ -60,6 +76,12 @@ class Inspector(QWidget):
         self.rho.setToolTip("rho: weight of relevance against diversity/likes in the search")
         self.beta.editingFinished.connect(lambda: self.parametersChanged.emit({"beta": round(self.beta.value(), 3)}))
         self.rho.editingFinished.connect(lambda: self.parametersChanged.emit({"rho": round(self.rho.value(), 3)}))
+        self._typing = TypingKeys(self)
+        for box in (self.meter, self.beta, self.rho):
+            box.lineEdit().installEventFilter(self._typing)
+            box.lineEdit().returnPressed.connect(self.editingDone)
+        beta = next(p.default for p in method_class("authoring").PARAMETERS if p.name == "beta")
+        self.show_parameters(None, beta, DEFAULT_RHO, DEFAULT_METHOD)
         form.addRow("Beats per bar:", self.meter)
         row1, row2 = QHBoxLayout(), QHBoxLayout()
         for b in (self.earlier, self.later):
@@ -89,9 +111,13 @@ class Inspector(QWidget):
             if k in self.fields:
                 self.fields[k].setText(v if isinstance(v, str) else f"{v:.4g}")
 
-    def show_parameters(self, beats_per_bar: int, beta: float, rho: float, method: str) -> None:
+    def show_parameters(self, beats_per_bar: int | None, beta: float, rho: float, method: str) -> None:
+        """The editors' values; ``beats_per_bar`` None (no song yet) leaves the meter blank."""
         self._meter_shown = beats_per_bar
-        self.meter.setValue(beats_per_bar)
+        if beats_per_bar is not None:
+            self.meter.setRange(2, 12)
+            self.meter.setValue(beats_per_bar)
+            self.meter.setEnabled(True)
         self.beta.setValue(beta)
         self.beta.setEnabled(method == "authoring")
         self.rho.setValue(rho)

@@ -67,6 +67,9 @@ class MainWindow(QMainWindow):
         self.viewport = DanceView(self)
         self.viewport.clock = self.player.position
         self.timeline = Timeline(self)
+        # the timeline holds the keyboard: the main shortcuts (S, Return, Left/Right, Space) act
+        # wherever focus is, except in an editor while the user types in it
+        self.timeline.setFocusPolicy(Qt.StrongFocus)
         split = QSplitter(Qt.Vertical)
         split.addWidget(self.viewport)
         split.addWidget(self.timeline)
@@ -94,6 +97,7 @@ class MainWindow(QMainWindow):
         self.autosave_timer.timeout.connect(self.autosave)
         self.autosave_timer.start(AUTOSAVE_SECONDS * 1000)
         self.project.subscribe(self.on_project_changed)
+        self.timeline.setFocus()
         self.load_document()
 
     # -- building -------------------------------------------------------------------------------------
@@ -170,6 +174,7 @@ class MainWindow(QMainWindow):
         self.inspector.parametersChanged.connect(self.change_parameters)
         self.inspector.methodChanged.connect(self.change_method)
         self.inspector.tagsChanged.connect(self.change_tags)
+        self.inspector.editingDone.connect(self.timeline.setFocus)
         self.inspector.earlier.clicked.connect(lambda: self.shift_downbeat(-1))
         self.inspector.later.clicked.connect(lambda: self.shift_downbeat(1))
         self.inspector.half.clicked.connect(lambda: self.scale_tempo(0.5))
@@ -253,8 +258,9 @@ class MainWindow(QMainWindow):
         if event == "plan":
             self.show_dance()
         elif event in ("grid", "parameters", "library"):
-            if event == "grid":
-                self.candidates_of.clear()
+            # candidates were found on the old grid, method, filter or library
+            self.candidates_of.clear()
+            self.grid.clear()
             try:
                 self.show_song()
             except ChoreoError as exc:
@@ -299,8 +305,15 @@ class MainWindow(QMainWindow):
                   "beats": TRACKER_NAMES.get(f.tracker, f.tracker), "bars": str(song.n_bars)}
         q = self.selected_bar
         p = self.project.bar_placement(q) if q is not None and q < song.n_bars else None
-        if p is not None:
-            values.update({"bar": f"{q}{' (pinned)' if p.pinned else ''}",
+        pin = self.project.pins.get(q)
+        if pin is not None and (p is None or p.segment != pin):
+            # pinned (or unpinned by undo) since the last Generate: the document's pin, not the old plan
+            lib = self.project.library
+            dance = lib.dances[lib.segments[lib.index(pin)].dance].name
+            values.update({"bar": f"{q} (pinned; Generate to refill the others)", "segment": pin,
+                           "dance": dance, "connect": "-", "music": "-", "stretch": "-"})
+        elif p is not None:
+            values.update({"bar": f"{q}{' (pinned)' if pin is not None else ''}",
                            "segment": p.segment or f"{p.source_start:.2f}-{p.source_end:.2f} s",
                            "dance": p.dance + (" (mirrored)" if p.mirrored else ""),
                            "connect": p.cost.get("connect", "-"), "music": p.cost.get("music", "-"),
@@ -407,12 +420,10 @@ class MainWindow(QMainWindow):
 
     def change_tags(self, tags: dict) -> None:
         if tags != self.project.tags:
-            self.candidates_of.clear()
             self.push(set_tags(self.project, tags))
 
     def change_method(self, name: str) -> None:
         if name != self.project.method:
-            self.candidates_of.clear()
             self.push(set_method(self.project, name))
 
     def shift_downbeat(self, beats: int) -> None:
@@ -533,6 +544,7 @@ class MainWindow(QMainWindow):
         self.undo.clear()
         self.selected_bar = None
         self.candidates_of.clear()
+        self.grid.clear()
         self.update_title()
 
     def open_song(self) -> None:
@@ -569,7 +581,6 @@ class MainWindow(QMainWindow):
             self.project.library_path = folder
             self.project._library = lib
             self.project.changed("library")
-            self.candidates_of.clear()
             self.status(f"Library {folder}: {len(lib)} segments")
             self.generate()
 

@@ -89,3 +89,20 @@ def demo_library():
 def demo_song_path():
     from resources.demo import demo_song
     return demo_song()
+
+
+@pytest.fixture
+def window(qtbot, demo_library):
+    """The studio on the built-in demo, shown and ready (song analysed, dance generated)."""
+    from app.main import make_project
+    from app.window import MainWindow
+    w = MainWindow(make_project(None))
+    w.show()
+    w.activateWindow()  # as the window manager does for a newly opened window
+    qtbot.waitUntil(lambda: w.ready and w.isActiveWindow(), timeout=60000)
+    yield w
+    # closed here rather than by qtbot.addWidget, which closes first: with edits left
+    # the unsaved-changes question would wait for an answer
+    w.undo.setClean()
+    w.close()
+    w.deleteLater()

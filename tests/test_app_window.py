@@ -5,21 +5,9 @@ import numpy as np
 import pytest
 from PySide6.QtCore import Qt
 
-from app.main import make_project
-from app.window import MainWindow
 from core.motion.bvh import read_bvh
 from core.music.beats import TRACKER_NAMES, load_madmom
 from core.render.renderer import CLEAR_COLOR
-
-
-@pytest.fixture
-def window(qtbot, demo_library):
-    w = MainWindow(make_project(None))
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitUntil(lambda: w.ready, timeout=60000)
-    yield w
-    w.undo.setClean()  # no save prompt when the test closes it
 
 
 def test_opens_on_the_demo_ready_to_play(window):
@@ -268,7 +256,6 @@ def test_opening_a_recent_file_over_unsaved_changes_asks_first(window, qtbot, de
     recent.trigger()
     if answer == "cancel":
         assert w.project is before and w.project.likes  # nothing replaced, the like kept
-        w.undo.setClean()  # pytest-qt closes the window before the fixture could
     else:
         qtbot.waitUntil(lambda: w.project is not before and w.ready, timeout=60000)
         assert w.project.likes == {} and w.undo.isClean()
@@ -320,3 +307,74 @@ def test_an_autosave_with_newer_edits_is_offered_and_recovered(qtbot, tmp_path, 
     recovered = recover(project, None)
     assert asked and "dance.choreo" in asked[0]
     assert recovered.likes == {2: ["x:1"]} and recovered.path == str(document)
+
+
+def click_bar(qtbot, w, k):
+    """A real mouse click in the middle of bar ``k`` on the timeline."""
+    from PySide6.QtCore import QPoint
+    x = float(w.timeline.x_of(w.project.song.grid.bars[k].mean()))
+    qtbot.mouseClick(w.timeline, Qt.LeftButton, pos=QPoint(int(x), w.timeline.height() // 2))
+
+
+def test_the_keyboard_drives_the_studio_from_launch_and_after_a_bar_click(window, qtbot):
+    w = window
+    assert w.focusWidget() is w.timeline  # not the beats-per-bar box, which would swallow keys
+    qtbot.keyClick(w.focusWidget(), Qt.Key_Right)
+    assert w.selected_bar == 0
+    click_bar(qtbot, w, 3)
+    assert w.selected_bar == 3 and w.focusWidget() is w.timeline
+    qtbot.keyClick(w.focusWidget(), Qt.Key_Right)
+    assert w.selected_bar == 4 and w.grid.title.text() == "Bar 4: candidates"
+    qtbot.keyClick(w.focusWidget(), Qt.Key_S)
+    assert w.grid.info.text().startswith("round 2")
+    qtbot.keyClick(w.focusWidget(), Qt.Key_Return)  # Set: the selected candidate pinned
+    assert w.project.pins == {4: w.grid.selected}
+    assert w.undo.count() == 1 and w.project.beats_per_bar is None  # no grid edit on the way
+
+
+def test_an_edited_meter_commits_once_and_hands_the_keys_back(window, qtbot):
+    w = window
+    box = w.inspector.meter
+    qtbot.mouseClick(box.lineEdit(), Qt.LeftButton)
+    box.lineEdit().selectAll()
+    qtbot.keyClicks(box.lineEdit(), "3")
+    qtbot.keyClick(box.lineEdit(), Qt.Key_Return)
+    assert w.project.beats_per_bar == 3 and w.undo.count() == 1
+    assert w.focusWidget() is w.timeline
+    qtbot.waitUntil(lambda: not w.busy, timeout=30000)
+    qtbot.keyClick(w.focusWidget(), Qt.Key_Right)
+    assert w.selected_bar == 0 and w.undo.count() == 1
+
+
+def test_before_the_song_is_analysed_the_inspector_shows_no_placeholder(qtbot, demo_library):
+    from app.main import make_project
+    from app.window import MainWindow
+    from core.methods.authoring import DEFAULT_BETA
+    from core.search import DEFAULT_RHO
+    w = MainWindow(make_project(None))
+    qtbot.addWidget(w)
+    w.show()
+    assert not w.ready
+    ins = w.inspector
+    assert ins.meter.text().strip() == "" and not ins.meter.isEnabled()  # no made-up "2 beats per bar"
+    assert ins.beta.value() == pytest.approx(DEFAULT_BETA) and ins.rho.value() == pytest.approx(DEFAULT_RHO)
+    assert all(label.text() in ("", "-") for label in ins.fields.values())
+    qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    assert ins.meter.value() == w.project.song.grid.beats_per_bar and ins.meter.isEnabled()
+
+
+def test_the_panels_follow_set_undo_and_a_new_library(window, qtbot, tmp_path):
+    w = window
+    click_bar(qtbot, w, 2)
+    before = w.inspector.fields["segment"].text()
+    chosen = w.grid.cells[3].segment_id
+    assert chosen != before
+    qtbot.mouseClick(w.grid.cells[3].view, Qt.LeftButton)
+    qtbot.mouseClick(w.grid.set_button, Qt.LeftButton)
+    assert w.inspector.fields["segment"].text() == chosen and "pinned" in w.inspector.fields["bar"].text()
+    w.undo.undo()
+    assert w.inspector.fields["segment"].text() == before and "pinned" not in w.inspector.fields["bar"].text()
+    folder = dance_folder(tmp_path, w.project.library, 2)
+    w.import_library(str(folder))
+    qtbot.waitUntil(lambda: w.project.library_path == str(folder) and not w.busy, timeout=60000)
+    assert w.grid.cells == [] and not w.grid.set_button.isEnabled()  # no stale candidates to click
