@@ -58,6 +58,7 @@ class MainWindow(QMainWindow):
         self.undo.setUndoLimit(UNDO_LIMIT)
         self.player = Player()
         self.selected_bar: int | None = None
+        self.previewing: str | None = None  # the candidate shown large in the viewport
         self.candidates_of: dict[int, list[str]] = {}
         self.busy = False
         self.ready = False
@@ -169,6 +170,7 @@ class MainWindow(QMainWindow):
         self.grid.searchRequested.connect(self.search)
         self.grid.setRequested.connect(self.set_candidate)
         self.grid.likeToggled.connect(self.toggle_like)
+        self.grid.previewRequested.connect(self.preview_candidate)
         self.grid.countChanged.connect(self.change_count)
         self.inspector.gridChanged.connect(lambda v: self.push(set_grid(self.project, **v)))
         self.inspector.parametersChanged.connect(self.change_parameters)
@@ -268,8 +270,8 @@ class MainWindow(QMainWindow):
                 return
             self.generate()
         self.refresh_bars()
-        if event == "likes":
-            self.grid.refresh(self.project.likes.get(self.selected_bar, []))
+        if event in ("likes", "pins"):
+            self.refresh_strip()
         self.update_title()
 
     def show_dance(self) -> None:
@@ -278,6 +280,8 @@ class MainWindow(QMainWindow):
             return
         motion, seams = dance
         self.positions = joint_positions(motion)
+        self.previewing = None
+        self.viewport.clock = self.player.position
         self.viewport.set_dance(motion.skeleton, self.positions, motion.fps)
         self.inspector.show_quality(self.project.quality_report())
 
@@ -328,12 +332,45 @@ class MainWindow(QMainWindow):
 
     # -- bars and candidates ------------------------------------------------------------------------
     def select_bar(self, q: int) -> None:
+        self.end_preview()
         self.selected_bar = q
         self.refresh_bars()
         if self.ready and q not in self.candidates_of:
             self.search()
         elif q in self.candidates_of:
             self.show_candidates(q, self.candidates_of[q])
+
+    def refresh_strip(self) -> None:
+        q = self.selected_bar
+        self.grid.refresh(self.project.likes.get(q, []), self.project.pins.get(q))
+
+    def bar_clip(self, q: int, segment_id: str) -> tuple:
+        """(skeleton, positions [T, J, 3], fps) of a segment resized to bar ``q``, centred."""
+        lib = self.project.library
+        bar = self.project.song.grid.bars[q]
+        clip = lib.clip(lib.index(segment_id))
+        times = np.arange(int((bar[1] - bar[0]) * lib.fps)) / lib.fps * clip.duration / (bar[1] - bar[0])
+        pos = joint_positions(resample(clip, times))
+        pos -= pos[:1, :1] * [1, 0, 1]  # previews stay centred
+        return lib.skeleton, pos, lib.fps
+
+    def preview_candidate(self, segment_id: str) -> None:
+        """Loop the selected candidate large in the viewport until the dance plays or another bar is chosen."""
+        if self.selected_bar is None:
+            return
+        self.player.pause()
+        self.viewport.clock = None
+        self.viewport.set_dance(*self.bar_clip(self.selected_bar, segment_id))
+        self.previewing = segment_id
+        self.status(f"Previewing {segment_id} on bar {self.selected_bar}: Return pins it, Space plays the dance")
+
+    def end_preview(self) -> None:
+        if self.previewing is not None:
+            self.previewing = None
+            self.viewport.clock = self.player.position
+            if self.positions is not None:
+                dance = self.project.dance()
+                self.viewport.set_dance(dance[0].skeleton, self.positions, dance[0].fps)
 
     def step_bar(self, d: int) -> None:
         if self.project._song is None:
@@ -359,20 +396,12 @@ class MainWindow(QMainWindow):
     def show_candidates(self, q: int, ids: list[str], round_index: int | None = None,
                         diversity: float | None = None) -> None:
         lib = self.project.library
-        bar = self.project.song.grid.bars[q]
-        clips = []
-        for segment_id in ids:
-            clip = lib.clip(lib.index(segment_id))
-            times = np.arange(int((bar[1] - bar[0]) * lib.fps)) / lib.fps * clip.duration / (bar[1] - bar[0])
-            motion = resample(clip, times)
-            pos = joint_positions(motion)
-            pos -= pos[:1, :1] * [1, 0, 1]  # previews stay centred
-            clips.append((lib.skeleton, pos, lib.fps))
+        clips = [self.bar_clip(q, segment_id) for segment_id in ids]
         from core.search import diversity as div
         state = self.project.feedback.get(q, {"round": 1})
         self.grid.show_candidates(q, state["round"] - 1 if round_index is None else round_index,
                                   div(lib, [lib.index(i) for i in ids]) if diversity is None else diversity,
-                                  ids, clips, self.project.likes.get(q, []))
+                                  ids, clips, self.project.likes.get(q, []), self.project.pins.get(q))
 
     def toggle_like(self, segment_id: str) -> None:
         if self.selected_bar is not None:
@@ -461,6 +490,7 @@ class MainWindow(QMainWindow):
         self.grid.tick()
 
     def play_pause(self) -> None:
+        self.end_preview()
         if self.player.playing:
             self.player.pause()
         else:
@@ -472,6 +502,7 @@ class MainWindow(QMainWindow):
         self.timeline.set_playhead(0.0)
 
     def seek(self, t: float) -> None:
+        self.end_preview()
         self.player.seek(t)
         self.timeline.set_playhead(self.player.position())
 

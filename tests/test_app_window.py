@@ -22,9 +22,9 @@ def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp
     first = list(w.grid.cells)
     assert len(first) == 6 and w.grid.info.text().startswith("round 1")
     liked = first[1].segment_id
-    qtbot.mouseClick(first[1].view, Qt.LeftButton)
+    qtbot.mouseDClick(first[1].view, Qt.LeftButton)
     assert w.project.likes == {2: [liked]}
-    assert "\N{HEAVY CHECK MARK}" in first[1].label.text()
+    assert first[1].like.isChecked()
     w.grid.search.click()
     second = [c.segment_id for c in w.grid.cells]
     assert w.grid.info.text().startswith("round 2") and not set(second) & {c.segment_id for c in first}
@@ -248,7 +248,7 @@ def test_opening_a_recent_file_over_unsaved_changes_asks_first(window, qtbot, de
     w = window
     w._remember(str(demo_song_path))
     w.select_bar(1)
-    qtbot.mouseClick(w.grid.cells[0].view, Qt.LeftButton)  # a like: an unsaved change
+    qtbot.mouseDClick(w.grid.cells[0].view, Qt.LeftButton)  # a like: an unsaved change
     assert not w.undo.isClean()
     before = w.project
     recent = next(a for a in w.recent_menu.actions() if a.text() == str(demo_song_path))
