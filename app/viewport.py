@@ -8,14 +8,15 @@ import numpy as np
 from PySide6.QtCore import QPointF, Qt
 from PySide6.QtOpenGLWidgets import QOpenGLWidget
 
-from core.render import Camera, DanceRenderer
+from core.render import Camera, DanceRenderer, contact_flags, frame_camera
 
 
 class DanceView(QOpenGLWidget):
     """Shows joint positions [T, J, 3] at the time ``clock()`` returns.
 
     ``interactive``: orbit (left drag), pan (right or middle drag), zoom (wheel);
-    the camera follows the dancer until the user pans. Without a clock the dance loops.
+    the camera follows the dancer until the user pans. Otherwise (a preview) the camera
+    frames the clip's bounding box. Without a clock the dance loops.
     """
 
     def __init__(self, parent=None, interactive: bool = True) -> None:
@@ -25,6 +26,7 @@ class DanceView(QOpenGLWidget):
         self.renderer: DanceRenderer | None = None
         self.skeleton = None
         self.positions: np.ndarray | None = None
+        self.contacts: np.ndarray | None = None
         self.fps = 30.0
         self.clock: Callable[[], float] | None = None
         self.camera: Camera | None = None
@@ -37,6 +39,9 @@ class DanceView(QOpenGLWidget):
         if skeleton is not self.skeleton:
             self.renderer = None
         self.skeleton, self.positions, self.fps = skeleton, positions, float(fps)
+        self.contacts = None if positions is None else contact_flags(skeleton, positions, fps)
+        if not self.interactive:
+            self.camera = None  # framed again on the new clip
         self._t0 = time.monotonic()
         self.update()
 
@@ -64,12 +69,17 @@ class DanceView(QOpenGLWidget):
             return
         if self.renderer is None:
             self.renderer = DanceRenderer(self.ctx, self.skeleton)
-        pose = self.positions[self.current_frame()]
-        if self.camera is None:
-            self.camera = self.renderer.default_camera(pose[:1])
-        if self.follow:
-            self.camera.target = self.renderer.default_camera(pose[:1]).target + self._pan
-        self.renderer.draw(pose, self.camera, size)
+        frame = self.current_frame()
+        pose = self.positions[frame]
+        if not self.interactive:
+            if self.camera is None:
+                self.camera = frame_camera(self.positions, size[0] / max(size[1], 1))
+        else:
+            if self.camera is None:
+                self.camera = self.renderer.default_camera(pose[:1])
+            if self.follow:
+                self.camera.target = self.renderer.default_camera(pose[:1]).target + self._pan
+        self.renderer.draw(pose, self.camera, size, None if self.contacts is None else self.contacts[frame])
 
     # -- camera controls ---------------------------------------------------------------------------
     def mousePressEvent(self, event) -> None:

@@ -46,3 +46,24 @@ def test_a_liked_move_stays_in_the_strip_after_its_round_and_set_pins_it(window,
     assert w.grid.chips == []  # the strip belongs to the bar
     w.select_bar(3)
     assert [c.segment_id for c in w.grid.chips] == [liked]
+
+
+def test_each_preview_frames_its_dancer(window, qtbot):
+    import numpy as np
+    from core.render.renderer import BONE_COLOR
+    w = window
+    w.select_bar(5)
+    qtbot.wait(200)
+    target = np.array(BONE_COLOR) / sum(BONE_COLOR)
+    for cell in w.grid.cells:
+        image = cell.view.grabFramebuffer().convertToFormat(cell.view.grabFramebuffer().Format.Format_RGB888)
+        h, wd = image.height(), image.width()
+        pixels = np.frombuffer(image.constBits(), np.uint8).reshape(h, image.bytesPerLine())[:, :wd * 3]
+        pixels = pixels.reshape(h, wd, 3).astype(int)
+        chroma = pixels / np.maximum(pixels.sum(axis=2, keepdims=True), 1)
+        body = (np.abs(chroma - target).max(axis=2) < 0.04) & (pixels.sum(axis=2) > 150)
+        rows, cols = np.flatnonzero(body.any(axis=1)), np.flatnonzero(body.any(axis=0))
+        assert len(rows), cell.segment_id
+        # the dancer's whole clip fits, and fills the frame at least one way (it was a small figure)
+        assert max((rows[-1] - rows[0]) / h, (cols[-1] - cols[0]) / wd) > 0.6, cell.segment_id
+        assert rows[0] > 0 and rows[-1] < h - 1

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import ChoreoError
 from ..motion.kinematics import joint_positions, resample
 from ..motion.skeleton import Motion
-from ..render import DanceRenderer
+from ..render import DanceRenderer, contact_flags
 
 
 class ExportCancelled(ChoreoError):
@@ -39,11 +39,12 @@ def render_frames(motion: Motion, size: tuple[int, int], fps: float, camera: str
     renderer = DanceRenderer(ctx, motion.skeleton)
     times = np.arange(frame_count(motion.duration, fps)) / fps
     positions = joint_positions(resample(motion, times))
+    contacts = contact_flags(motion.skeleton, positions, fps)
     cam = renderer.default_camera(positions[:, 0])
-    for p in positions:
+    for i, p in enumerate(positions):
         if camera == "follow":
             cam.target = renderer.default_camera(p[:1]).target
-        renderer.draw(p, cam, size)
+        renderer.draw(p, cam, size, None if contacts is None else contacts[i])
         frame = np.frombuffer(fbo.read(components=3), dtype=np.uint8).reshape(size[1], size[0], 3)
         yield frame[::-1]
     ctx.release()
