@@ -50,6 +50,18 @@ def autosave_path(project: Project) -> Path:
     return cache_dir() / "autosave" / f"{document.stem}-{digest}.choreo"
 
 
+def time_readout(t: float, grid) -> str:
+    """``mm:ss.s  bar.beat`` of time ``t`` on a beat grid (bars as the timeline numbers them,
+    beats counted from 1 within the bar)."""
+    minutes, seconds = divmod(max(t, 0.0), 60.0)
+    text = f"{int(minutes):02d}:{seconds:04.1f}"
+    bar = np.searchsorted(grid.bars[:, 0], t, side="right") - 1
+    if 0 <= bar < len(grid.bars) and t < grid.bars[bar, 1]:
+        beat = int(np.sum((grid.beats >= grid.bars[bar, 0] - 1e-6) & (grid.beats <= t + 1e-6)))
+        text += f"  bar {bar}.{max(beat, 1)}"
+    return text
+
+
 class MainWindow(QMainWindow):
     def __init__(self, project: Project) -> None:
         super().__init__()
@@ -84,7 +96,11 @@ class MainWindow(QMainWindow):
             dock.setObjectName(title)
             dock.setWidget(widget)
             self.addDockWidget(area, dock)
+        self.time_label = QLabel("")
+        self.time_label.setObjectName("time-readout")
+        self.time_label.setToolTip("Playhead: minutes:seconds and bar.beat")
         self.audio_label = QLabel(self.player.message)
+        self.statusBar().addPermanentWidget(self.time_label)
         self.statusBar().addPermanentWidget(self.audio_label)
         self._actions()
         self._connect()
@@ -234,7 +250,7 @@ class MainWindow(QMainWindow):
             if remember:
                 self._remember(remember)
             self.player.load(samples, 22050)
-            self.show_song()
+            self.show_song(fit=True)
             self.project.set_plan(plan)
             self.ready = True
             self.status(f"Ready: {song.n_bars} bars at {song.grid.tempo:.1f} bpm, {len(project.library)} segments")
@@ -245,10 +261,10 @@ class MainWindow(QMainWindow):
         self.busy = False
         self.error(message)
 
-    def show_song(self) -> None:
+    def show_song(self, fit: bool = False) -> None:
         song = self.project.song
         self.timeline.set_song(song.features.duration, song.features.frame_times, song.features.rms,
-                               song.grid.beats, song.grid.bars)
+                               song.grid.beats, song.grid.bars, fit)
         self.inspector.show_parameters(song.grid.beats_per_bar, self.project.parameters_of("authoring")["beta"],
                                        self.project.rho, self.project.method)
         lib = self.project.library
@@ -288,16 +304,20 @@ class MainWindow(QMainWindow):
     def refresh_bars(self) -> None:
         if self.project._song is None:
             return
-        labels = []
+        lib = self.project.library
+        labels, sources = [], []
         for q in range(self.project.song.n_bars):
             p = self.project.bar_placement(q)
             if q in self.project.pins:
                 labels.append(self.project.pins[q])
+                sources.append(lib.dances[lib.segments[lib.index(self.project.pins[q])].dance].name)
             elif p is not None:
                 labels.append(p.segment or f"{p.dance}@{p.source_start:.1f}s")
+                sources.append(p.dance)
             else:
                 labels.append("")
-        self.timeline.set_bars(labels, set(self.project.pins), self.selected_bar)
+                sources.append("")
+        self.timeline.set_bars(labels, set(self.project.pins), self.selected_bar, sources)
         self.show_inspector()
 
     def show_inspector(self) -> None:
@@ -486,6 +506,8 @@ class MainWindow(QMainWindow):
         t = self.player.position()
         if self.player.playing or self.timeline.playhead != t:
             self.timeline.set_playhead(t)
+        if self.project._song is not None:
+            self.time_label.setText(time_readout(t, self.project.song.grid))
         self.viewport.update()
         self.grid.tick()
 
