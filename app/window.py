@@ -8,7 +8,7 @@ import numpy as np
 from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtGui import QAction, QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox, QProgressDialog,
-                               QSplitter, QToolBar)
+                               QScrollArea, QSplitter, QToolBar)
 
 from core.cache import cache_dir
 from core.errors import ChoreoError
@@ -48,6 +48,11 @@ def autosave_path(project: Project) -> Path:
     document = Path(project.path or project.song_path).resolve()
     digest = hashlib.sha1(str(document).encode()).hexdigest()[:10]
     return cache_dir() / "autosave" / f"{document.stem}-{digest}.choreo"
+
+
+def default_size(available) -> tuple[int, int]:
+    """The first size of the window: roomy, but inside the screen (a 1366 x 768 laptop included)."""
+    return min(1360, available.width() - 20), min(820, available.height() - 60)
 
 
 def time_readout(t: float, grid) -> str:
@@ -90,12 +95,16 @@ class MainWindow(QMainWindow):
         self.setCentralWidget(split)
         self.grid = CandidateGrid(self)
         self.inspector = Inspector(self)
-        for title, widget, area in (("Candidates", self.grid, Qt.RightDockWidgetArea),
-                                    ("Inspector", self.inspector, Qt.RightDockWidgetArea)):
+        for title, widget in (("Candidates", self.grid), ("Inspector", self.inspector)):
+            # scrolled, so that no panel's content can push the window past the user's size
+            scroll = QScrollArea()
+            scroll.setWidget(widget)
+            scroll.setWidgetResizable(True)
+            scroll.setFrameShape(QScrollArea.NoFrame)
             dock = QDockWidget(title, self)
             dock.setObjectName(title)
-            dock.setWidget(widget)
-            self.addDockWidget(area, dock)
+            dock.setWidget(scroll)
+            self.addDockWidget(Qt.RightDockWidgetArea, dock)
         self.time_label = QLabel("")
         self.time_label.setObjectName("time-readout")
         self.time_label.setToolTip("Playhead: minutes:seconds and bar.beat")
@@ -104,7 +113,7 @@ class MainWindow(QMainWindow):
         self.statusBar().addPermanentWidget(self.audio_label)
         self._actions()
         self._connect()
-        self.resize(1400, 860)
+        self.resize(*default_size(self.screen().availableGeometry()))
         self.update_title()
 
         self.frame_timer = QTimer(self)

@@ -378,3 +378,20 @@ def test_the_panels_follow_set_undo_and_a_new_library(window, qtbot, tmp_path):
     w.import_library(str(folder))
     qtbot.waitUntil(lambda: w.project.library_path == str(folder) and not w.busy, timeout=60000)
     assert w.grid.cells == [] and not w.grid.set_button.isEnabled()  # no stale candidates to click
+
+
+def test_the_window_fits_a_small_screen_and_keeps_the_size_the_user_gave_it(window, qtbot):
+    from PySide6.QtCore import QRect
+    from app.window import default_size
+    w = window
+    width, height = default_size(QRect(0, 0, 1366, 768 - 30))  # a laptop's screen, less a panel
+    assert width <= 1366 and height <= 768 - 30 - 30  # and the title bar
+    hint = w.minimumSizeHint()
+    assert hint.width() <= 1366 and hint.height() <= 768 - 30
+    w.resize(1280, 700)
+    qtbot.waitUntil(lambda: w.size().height() == 700)
+    click_bar(qtbot, w, 2)  # candidates appear in the dock
+    qtbot.keyClick(w.focusWidget(), Qt.Key_S)
+    qtbot.wait(100)
+    assert (w.width(), w.height()) == (1280, 700)
+    assert w.minimumSizeHint().height() <= 700
