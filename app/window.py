@@ -644,6 +644,8 @@ class MainWindow(QMainWindow):
             self.project._library = lib
             self.project.changed("library")
             self.status(f"Library {folder}: {len(lib)} segments")
+            if lib.skipped:
+                self.show_skipped(folder, lib.skipped)
             self.generate()
 
         def failed(message):
@@ -652,6 +654,17 @@ class MainWindow(QMainWindow):
 
         self.import_task = run_task(work, done, failed,
                                     lambda f, m: (dialog.setValue(int(f * 100)), dialog.setLabelText(m)))
+
+    def show_skipped(self, folder: str, skipped: list[tuple[str, str]]) -> None:
+        """Say which files of an imported folder were left out, and why (the rest was imported)."""
+        names = "\n".join(f"\N{BULLET} {Path(f).name}" for f, _ in skipped)
+        box = QMessageBox(QMessageBox.Warning, "Choreo Studio",
+                          f"{len(skipped)} file(s) of {folder} could not be imported and were skipped; "
+                          f"the other dances were imported.\n\n{names}", QMessageBox.Ok, self)
+        box.setObjectName("import-skipped")
+        box.setDetailedText("\n".join(why for _, why in skipped))
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.open()
 
     def save(self) -> bool:
         if self.project.path is None:

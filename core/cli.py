@@ -31,7 +31,14 @@ def _load_lib(path: str | None):
     if path is None:
         from resources.demo import demo_library_path
         path = demo_library_path(progress=_progress)
-    return open_library(path, progress=_progress)
+    return _warn_skipped(open_library(path, progress=_progress))
+
+
+def _warn_skipped(lib):
+    """One ``choreo: warning:`` line per dance file the import left out, and why."""
+    for _, why in lib.skipped:
+        print(f"choreo: warning: skipped {why}", file=sys.stderr)
+    return lib
 
 
 def _emit(args, data: dict, text: str) -> None:
@@ -40,8 +47,8 @@ def _emit(args, data: dict, text: str) -> None:
 
 def cmd_library_build(args) -> None:
     from .library import build_library, save_library
-    lib = build_library(args.dir, bpm=args.bpm, mirror=args.mirror, beats_per_bar=args.beats_per_bar,
-                        progress=_progress)
+    lib = _warn_skipped(build_library(args.dir, bpm=args.bpm, mirror=args.mirror, beats_per_bar=args.beats_per_bar,
+                                      progress=_progress, strict=args.strict))
     save_library(args.out, lib)
     print(f"{args.out}: {len(lib)} segments from {len(lib.dances)} dances")
 
@@ -318,6 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--mirror", action="store_true", help="add a left-right mirrored copy of every dance")
     b.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR),
                    help="meter of dances whose JSON gives none (default: detected from their music)")
+    b.add_argument("--strict", action="store_true",
+                   help="refuse the folder when any file cannot be imported (default: skip it with a warning)")
     tracker_arg(b)
     b.set_defaults(fn=cmd_library_build)
     i = lib.add_parser("info", help="dances, skeleton and segments of a library")

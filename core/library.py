@@ -143,6 +143,7 @@ class Library:
     features: SegmentFeatures
     source: str = ""
     build: dict = field(default_factory=dict)  # build_library's options, to rebuild from ``source``
+    skipped: list[tuple[str, str]] = field(default_factory=list)  # (file, why) left out of the import
 
     def __post_init__(self) -> None:
         self._by_id = {s.id: i for i, s in enumerate(self.segments)}
@@ -226,9 +227,14 @@ def tag_mask(lib: Library, tags: dict[str, str]) -> np.ndarray:
     return keep[np.array([s.dance for s in lib.segments], int)]
 
 
+def _audio_of(bvh: Path) -> Path | None:
+    """The dance's own music: the file of its name with an audio extension, if any."""
+    return next((bvh.with_suffix(ext) for ext in AUDIO_EXTENSIONS + tuple(e.upper() for e in AUDIO_EXTENSIONS)
+                 if bvh.with_suffix(ext).is_file()), None)
+
+
 def _sidecar(bvh: Path) -> tuple[Path | None, dict]:
-    audio = next((bvh.with_suffix(ext) for ext in AUDIO_EXTENSIONS + tuple(e.upper() for e in AUDIO_EXTENSIONS)
-                  if bvh.with_suffix(ext).is_file()), None)
+    audio = _audio_of(bvh)
     meta_path = bvh.with_suffix(".json")
     if not meta_path.is_file():
         return audio, {}
@@ -442,10 +448,18 @@ def _worker_start() -> None:
     multiprocessing.set_start_method("fork", force=True)
 
 
+def _import_or_error(*job) -> list[tuple] | ChoreoError:
+    """``_import_file``, or the file's error (named) as a value, so one bad file stops nothing."""
+    try:
+        return _import_file(*job)
+    except (LibraryError, HierarchyMismatch) as exc:
+        return exc
+
+
 def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[], bool] | None,
-                  workers: int) -> list[list[tuple]]:
+                  workers: int) -> list[list[tuple] | ChoreoError]:
     """``_import_file`` of every job, in order, on ``workers`` processes (in this one for a single
-    worker); Cancelled as soon as ``cancelled()`` says so between files."""
+    worker), a file's error in its place; Cancelled as soon as ``cancelled()`` says so between files."""
     names = [job[0].name for job in jobs]
     if workers <= 1:
         results = []
@@ -453,14 +467,14 @@ def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[],
             if cancelled is not None and cancelled():
                 raise Cancelled("the import was cancelled")
             progress(0.9 * n / len(jobs), f"importing {names[n]}")
-            results.append(_import_file(*job))
+            results.append(_import_or_error(*job))
         return results
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     # fresh interpreters, not forks: the studio calls this from a thread of a Qt application
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_worker_start) as pool:
-        futures = {pool.submit(_import_file, *job): n for n, job in enumerate(jobs)}
+        futures = {pool.submit(_import_or_error, *job): n for n, job in enumerate(jobs)}
         results: list = [None] * len(jobs)
         pending = set(futures)
         progress(0.0, f"importing {len(jobs)} files on {workers} processes")
@@ -470,7 +484,7 @@ def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[],
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise Cancelled("the import was cancelled")
             for future in finished:
-                results[futures[future]] = future.result()  # re-raises the file's error, named
+                results[futures[future]] = future.result()
             if finished:
                 done = len(jobs) - len(pending)
                 progress(0.9 * done / len(jobs), f"imported {done} of {len(jobs)} files")
@@ -479,11 +493,15 @@ def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[],
 
 def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: bool = False,
                   beats_per_bar: int | None = None, progress: Progress | None = None,
-                  use_cache: bool = True, cancelled: Callable[[], bool] | None = None) -> Library:
+                  use_cache: bool = True, cancelled: Callable[[], bool] | None = None,
+                  strict: bool = False) -> Library:
     """Import every ``*.bvh`` of ``folder`` (see the module docstring for the format).
 
     beats_per_bar : the meter of dances whose JSON gives none; None detects it from their music
     cancelled : asked between files; when it says True the import stops with ``Cancelled``
+    strict : a file that cannot be imported stops the import (LibraryError naming it);
+        otherwise it is left out, logged and listed in ``Library.skipped``, and only a folder
+        with nothing importable is refused
 
     Folders of PARALLEL_FROM files or more are imported on every core (one process per core).
     """
@@ -494,9 +512,9 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     if not files:
         raise LibraryError(f"{folder}: holds no .bvh files")
     report = progress or (lambda f, m: None)
-    sidecars = [_sidecar(f) for f in files]
-    key_parts = [LIBRARY_VERSION, json.dumps([bpm, mirror, beats_per_bar, resolve_tracker()]).encode()]
-    for f, (audio, _) in zip(files, sidecars):
+    key_parts = [LIBRARY_VERSION, json.dumps([bpm, mirror, beats_per_bar, resolve_tracker(), strict]).encode()]
+    for f in files:
+        audio = _audio_of(f)
         key_parts += [f.name.encode(), f] + ([audio] if audio else []) + \
                      ([f.with_suffix(".json")] if f.with_suffix(".json").is_file() else [])
     key = cache.content_key(*key_parts)
@@ -511,31 +529,62 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         except LibraryError:
             pass
 
-    try:
-        first = drop_static_root(read_bvh(files[0]))
-    except ChoreoError as exc:
-        raise LibraryError(str(exc) if str(files[0]) in str(exc) else f"{files[0]}: {exc}") from None
-    ref, fps, roles = first.skeleton, first.fps, find_roles(first.skeleton)
-    jobs = [(f, audio, meta, ref, files[0].name, fps, bpm, beats_per_bar, mirror) for f, (audio, meta) in zip(files, sidecars)]
-    workers = min(os.cpu_count() or 1, len(files)) if len(files) >= PARALLEL_FROM else 1
+    skipped: list[tuple[str, str]] = []
+
+    def skip(f: Path, exc: Exception) -> None:
+        if strict:
+            raise exc
+        skipped.append((str(f), str(exc)))
+
+    readable = []
+    for f in files:
+        try:
+            readable.append((f, *_sidecar(f)))
+        except LibraryError as exc:
+            skip(f, exc)
+    reference = None
+    for f, _, _ in readable:  # the first dance that reads as a humanoid sets the skeleton
+        try:
+            first = drop_static_root(read_bvh(f))
+            roles = find_roles(first.skeleton)
+            reference = f
+            break
+        except ChoreoError as exc:
+            skip(f, LibraryError(str(exc) if str(f) in str(exc) else f"{f}: {exc}"))
+    if reference is None:
+        raise LibraryError(_nothing_imported(folder, skipped))
+    ref, fps = first.skeleton, first.fps
+    jobs = [(f, audio, meta, ref, reference.name, fps, bpm, beats_per_bar, mirror)
+            for f, audio, meta in readable if str(f) not in dict(skipped) and f >= reference]
+    workers = min(os.cpu_count() or 1, len(jobs)) if len(jobs) >= PARALLEL_FROM else 1
     dances: list[Dance] = []
     segments: list[Segment] = []
     parts: list[dict[str, np.ndarray]] = []
-    for result in _import_files(jobs, report, cancelled, workers):
+    for job, result in zip(jobs, _import_files(jobs, report, cancelled, workers)):
+        if isinstance(result, ChoreoError):
+            skip(job[0], result)
+            continue
         for dance, segs, features in result:
             segments += [replace(s, dance=len(dances)) for s in segs]
             dances.append(dance)
             parts.append(features)
+    if not dances:
+        raise LibraryError(_nothing_imported(folder, skipped))
     if len(segments) < 2:
         raise LibraryError(f"{folder}: yields {len(segments)} bar segments; at least 2 are needed")
     lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder),
-                  {"bpm": bpm, "mirror": mirror, "beats_per_bar": beats_per_bar})
+                  {"bpm": bpm, "mirror": mirror, "beats_per_bar": beats_per_bar}, sorted(skipped))
     if use_cache:
         save_library(cached, lib)
     # the joins do not depend on the song: computed (and cached) once, as part of the import
     library_graph(lib, lambda f, m: report(0.9 + 0.1 * f, m))
-    report(1.0, f"{len(segments)} segments from {len(files)} files")
+    report(1.0, f"{len(segments)} segments from {len(files) - len(skipped)} files"
+                + (f", {len(skipped)} skipped" if skipped else ""))
     return lib
+
+
+def _nothing_imported(folder: Path, skipped: list[tuple[str, str]]) -> str:
+    return f"{folder}: none of its .bvh files could be imported:\n" + "\n".join(f"  {why}" for _, why in skipped)
 
 
 def _assemble(parts: list[dict[str, np.ndarray]]) -> SegmentFeatures:
@@ -568,7 +617,7 @@ def save_library(path: str | os.PathLike, lib: Library) -> None:
                         "mirrored": d.mirrored, "tags": d.tags, "beats_per_bar": d.grid.beats_per_bar,
                         "first_downbeat": d.grid.first_downbeat} for d in lib.dances],
             "segments": [[s.id, s.dance, s.bar, s.start, s.stop, s.duration] for s in lib.segments],
-            "sim_scale": lib.features.sim_scale, "build": lib.build,
+            "sim_scale": lib.features.sim_scale, "build": lib.build, "skipped": lib.skipped,
             "music": [{"frames": 0 if d.music_frames is None else len(d.music_frames), "offset": d.music_offset,
                        "present": d.music_frames is not None} for d in lib.dances]}
     arrays = {k: v for k, v in lib.features.__dict__.items() if isinstance(v, np.ndarray)}
@@ -643,7 +692,8 @@ def _library_from(path: Path, arrays: dict, meta: dict) -> Library:
         raise ValueError(f"feature '{short[0]}' has {len(arrays[short[0]])} rows for {len(segments)} segments")
     features = SegmentFeatures(sim_scale=float(meta["sim_scale"]), **arrays)
     return Library(sk, {k: int(v) for k, v in meta["roles"].items()}, fps, dances, segments, features,
-                   meta.get("source", str(path)), dict(meta.get("build") or {}))
+                   meta.get("source", str(path)), dict(meta.get("build") or {}),
+                   [tuple(item) for item in meta.get("skipped", [])])
 
 
 def _rebuild(path: Path, meta: dict, progress: Progress | None) -> Library:

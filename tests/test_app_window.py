@@ -395,3 +395,18 @@ def test_the_window_fits_a_small_screen_and_keeps_the_size_the_user_gave_it(wind
     qtbot.wait(100)
     assert (w.width(), w.height()) == (1280, 700)
     assert w.minimumSizeHint().height() <= 700
+
+
+def test_a_folder_with_a_bad_file_imports_the_rest_and_lists_the_skipped_file(window, qtbot, tmp_path, monkeypatch):
+    from PySide6.QtWidgets import QFileDialog, QMessageBox
+    w = window
+    folder = dance_folder(tmp_path, w.project.library, 2)
+    (folder / "broken.bvh").write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    monkeypatch.setattr(QFileDialog, "getExistingDirectory", lambda *a, **k: str(folder))
+    file_menu = next(a.menu() for a in w.menuBar().actions() if a.text() == "&File")
+    next(a for a in file_menu.actions() if "library" in a.text()).trigger()
+    qtbot.waitUntil(lambda: w.findChild(QMessageBox, "import-skipped") is not None, timeout=60000)
+    box = w.findChild(QMessageBox, "import-skipped")
+    assert "broken.bvh" in box.text() and str(folder / "broken.bvh") in box.detailedText()
+    assert {d.name for d in w.project.library.dances} == {"d0", "d1"}
+    box.accept()

@@ -116,6 +116,23 @@ def test_library_build_and_info(tmp_path, demo_library):
     assert info["segments"][0]["id"] == "one:0" and info["dances"][0]["tempo"] == pytest.approx(92)
 
 
+def test_library_build_skips_a_bad_file_with_a_warning_and_strict_refuses(tmp_path, demo_library):
+    from core.motion.bvh import write_bvh
+    folder = tmp_path / "dances"
+    write_bvh(folder / "one.bvh", demo_library.dances[0].motion)
+    (folder / "two.bvh").write_text("HIERARCHY\nROOT x\n{")
+    proc = choreo("library", "build", folder, "--out", tmp_path / "lib.choreolib", "--bpm", 92)
+    warnings = [line for line in proc.stderr.splitlines() if line.startswith("choreo: warning:")]
+    assert warnings == [f"choreo: warning: skipped {folder / 'two.bvh'}: no MOTION section"]
+    assert "1 dances" in proc.stdout
+    strict = choreo("library", "build", folder, "--out", tmp_path / "strict.choreolib", "--bpm", 92, "--strict",
+                    check=False)
+    assert strict.returncode != 0 and "two.bvh" in strict.stderr and not (tmp_path / "strict.choreolib").exists()
+    (folder / "one.bvh").write_text("nothing here")
+    none = choreo("library", "build", folder, "--out", tmp_path / "none.choreolib", check=False)
+    assert none.returncode != 0 and "none of its .bvh files" in none.stderr
+
+
 @pytest.mark.parametrize("args, message", [
     (["analyze", "missing.wav"], "no such file"),
     (["generate", "missing.wav", "--out", "x.bvh"], "missing.wav"),

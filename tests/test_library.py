@@ -1,5 +1,6 @@
 """Importing dance folders into bar segments."""
 import json
+import re
 import shutil
 
 import numpy as np
@@ -41,11 +42,15 @@ def test_library_file_roundtrip(demo_library, tmp_path):
     assert np.allclose(joint_positions(again.clip(5)), joint_positions(demo_library.clip(5)), atol=1e-3)
 
 
-def test_a_different_hierarchy_is_rejected_with_the_difference(tmp_path, shared_bvh_dir):
+def test_a_different_hierarchy_is_skipped_with_the_difference(tmp_path, shared_bvh_dir):
     shutil.copy(shared_bvh_dir / "perfume" / "A_test.bvh", tmp_path / "a.bvh")
     shutil.copy(shared_bvh_dir / "bandai" / "dataset-1_walk_happy_001.bvh", tmp_path / "b.bvh")
+    lib = build_library(tmp_path, bpm=120)
+    assert [d.name for d in lib.dances] == ["a"]
+    [(file, why)] = lib.skipped
+    assert file == str(tmp_path / "b.bvh") and re.search("b.bvh.*joints", why)
     with pytest.raises(HierarchyMismatch, match="b.bvh.*joints"):
-        build_library(tmp_path, bpm=120)
+        build_library(tmp_path, bpm=120, strict=True)
 
 
 def test_dances_without_music_use_the_given_tempo(tmp_path, shared_bvh_dir):
@@ -93,11 +98,23 @@ def test_folder_without_bvh_is_an_error(tmp_path):
         build_library(tmp_path)
 
 
-def test_a_bad_file_in_the_folder_is_named(tmp_path, demo_library):
+def test_a_bad_file_is_skipped_and_named_and_strict_refuses_the_folder(tmp_path, demo_library):
     write_bvh(tmp_path / "good.bvh", demo_library.dances[0].motion)
-    (tmp_path / "zz_bad.bvh").write_text("HIERARCHY\nROOT x\n{")
-    with pytest.raises(LibraryError, match="zz_bad.bvh"):
+    (tmp_path / "aa_bad.bvh").write_text("HIERARCHY\nROOT x\n{")  # first: not the reference either
+    lib = build_library(tmp_path, bpm=100)
+    assert [d.name for d in lib.dances] == ["good"] and lib.skipped[0][0] == str(tmp_path / "aa_bad.bvh")
+    assert lib.skipped[0][1] == f"{tmp_path / 'aa_bad.bvh'}: no MOTION section"
+    assert build_library(tmp_path, bpm=100).skipped == lib.skipped  # from the cache, still listed
+    with pytest.raises(LibraryError, match="aa_bad.bvh"):
+        build_library(tmp_path, bpm=100, strict=True)
+
+
+def test_a_folder_with_nothing_importable_lists_every_reason(tmp_path):
+    (tmp_path / "a.bvh").write_text("HIERARCHY\nROOT x\n{")
+    (tmp_path / "b.bvh").write_text("not a bvh")
+    with pytest.raises(LibraryError) as err:
         build_library(tmp_path, bpm=100)
+    assert "none of its .bvh files" in str(err.value) and "a.bvh" in str(err.value) and "b.bvh" in str(err.value)
 
 
 def test_rebuilding_an_unchanged_folder_comes_from_the_cache(tmp_path, demo_library):
@@ -172,13 +189,15 @@ def test_a_folder_imports_on_every_core_to_the_same_library_as_on_one(tmp_path, 
     assert np.array_equal(parallel.features.entry_dir, serial.features.entry_dir)
 
 
-def test_a_bad_file_imported_in_a_worker_is_named(tmp_path, demo_library, monkeypatch):
+def test_a_bad_file_imported_in_a_worker_is_skipped_and_named(tmp_path, demo_library, monkeypatch):
     import core.library
     monkeypatch.setattr(core.library, "PARALLEL_FROM", 2)
     folder = small_folder(tmp_path, demo_library)
     (folder / "d2.bvh").write_text("HIERARCHY\nROOT x\n{")
+    lib = build_library(folder, bpm=100, use_cache=False)
+    assert "d2" not in {d.name for d in lib.dances} and [f for f, _ in lib.skipped] == [str(folder / "d2.bvh")]
     with pytest.raises(LibraryError, match="d2.bvh"):
-        build_library(folder, bpm=100, use_cache=False)
+        build_library(folder, bpm=100, use_cache=False, strict=True)
 
 
 @pytest.mark.parametrize("parallel_from", [2, 10 ** 6])
