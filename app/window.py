@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QSettings, Qt, QTimer
-from PySide6.QtGui import QAction, QKeySequence, QUndoCommand, QUndoStack
+from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox, QProgressDialog,
                                QScrollArea, QSplitter, QToolBar)
 
@@ -174,6 +174,8 @@ class MainWindow(QMainWindow):
         self._action(p, "&Next bar", lambda: self.step_bar(1), "Right")
         self._action(p, "P&revious bar", lambda: self.step_bar(-1), "Left")
         self._action(p, "Reset &camera", self.viewport.reset_camera, "Home")
+        self.device_menu = p.addMenu("Output &device")
+        self.device_menu.aboutToShow.connect(self._refresh_devices)
         h = bar.addMenu("&Help")
         self._action(h, "&About Choreo Studio", self.show_about)
         tb = QToolBar("Transport", self)
@@ -248,17 +250,17 @@ class MainWindow(QMainWindow):
             progress(0.5, "loading library")
             project.library
             plan = project.restore_plan() or project.compute_plan()
-            from core.music.audio import load_audio
-            return song, plan, load_audio(project.song_path)
+            from core.music.audio import load_playback
+            return song, plan, self.player.converted(*load_playback(project.song_path))
 
         def done(result):
-            song, plan, samples = result
+            song, plan, (samples, rate) = result
             self.busy = False
             if project is not self.project:
                 self.adopt(project)
             if remember:
                 self._remember(remember)
-            self.player.load(samples, 22050)
+            self.player.load(samples, rate)
             self.show_song(fit=True)
             self.project.set_plan(plan)
             self.ready = True
@@ -519,6 +521,25 @@ class MainWindow(QMainWindow):
             self.time_label.setText(time_readout(t, self.project.song.grid))
         self.viewport.update()
         self.grid.tick()
+
+    def _refresh_devices(self) -> None:
+        """The output devices as PortAudio sees them now, the one that plays checked."""
+        from .audio import output_devices
+        self.device_menu.clear()
+        group = QActionGroup(self.device_menu)
+        choices = [(None, "System default")] + [(d["index"], f"{d['name']} ({d['hostapi_name']}, "
+                                                             f"{d['default_samplerate']:.0f} Hz)")
+                                                for d in output_devices()]
+        for index, text in choices:
+            act = self._action(self.device_menu, text, lambda _=False, i=index: self.choose_device(i))
+            act.setCheckable(True)
+            act.setChecked(index == self.player.device)
+            group.addAction(act)
+
+    def choose_device(self, index: int | None) -> None:
+        self.player.set_device(index)
+        self.audio_label.setText(self.player.message)
+        self.status(self.player.message)
 
     def play_pause(self) -> None:
         self.end_preview()

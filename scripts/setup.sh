@@ -7,7 +7,8 @@ cd "$(dirname "$0")/.."
 
 SYSTEM_PACKAGES=(libgl1 libegl1 libfontconfig1 libglib2.0-0 libdbus-1-3
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-image0 libxcb-keysyms1
-  libxcb-render-util0 libxcb-shape0 libportaudio2 xvfb python3-venv)
+  libxcb-render-util0 libxcb-shape0 libportaudio2 xvfb python3-venv
+  jackd2)  # jackd2: the GUI tests play through a JACK dummy server
 
 missing=()
 for p in "${SYSTEM_PACKAGES[@]}"; do

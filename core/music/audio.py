@@ -1,4 +1,4 @@
-"""Decoding audio files to mono float arrays."""
+"""Decoding audio files: mono at the analysis rate, or the channels at their own rate for playback."""
 from __future__ import annotations
 
 import logging
@@ -14,11 +14,12 @@ SAMPLE_RATE = 22050
 log = logging.getLogger("choreo")
 
 
-def load_audio(path: str | os.PathLike, sr: int = SAMPLE_RATE) -> np.ndarray:
-    """Decode a song to mono float32 samples at ``sr`` Hz.
+def decode(path: str | os.PathLike, sr: int = SAMPLE_RATE) -> tuple[np.ndarray, int]:
+    """A song's samples [n, channels] float32 and their rate, checked.
 
-    soundfile decodes WAV, FLAC, OGG, MP3 and Opus; other containers (M4A/AAC...)
-    go through the ffmpeg binary that imageio-ffmpeg ships.
+    soundfile decodes WAV, FLAC, OGG, MP3 and Opus at the file's own rate; other
+    containers (M4A/AAC...) go through the ffmpeg binary that imageio-ffmpeg ships,
+    in stereo at ``sr`` Hz.
     """
     path = Path(path)
     if not path.is_file():
@@ -26,21 +27,38 @@ def load_audio(path: str | os.PathLike, sr: int = SAMPLE_RATE) -> np.ndarray:
     import soundfile as sf
     try:
         data, native_sr = sf.read(str(path), dtype="float32", always_2d=True)
-        y = mono(data, path)
     except (sf.LibsndfileError, RuntimeError, TypeError):
-        y, native_sr = _decode_with_ffmpeg(path, sr), sr
-    if y.size == 0:
+        data, native_sr = _decode_with_ffmpeg(path, sr).reshape(-1, 2), sr
+    if data.size == 0:
         raise AudioError(f"{path}: holds no audio samples")
-    bad = int(np.count_nonzero(~np.isfinite(y)))
+    bad = int(np.count_nonzero(~np.isfinite(data)))
     if bad:
         raise AudioError(f"{path}: {bad} samples are not numbers (NaN or infinity); the file is damaged")
     declared = declared_seconds(path)
-    if declared is not None and len(y) / native_sr < declared - 0.1:
+    if declared is not None and len(data) / native_sr < declared - 0.1:
         log.warning("%s: only %.1f s of the declared %.1f s could be decoded; the rest is ignored",
-                    path, len(y) / native_sr, declared)
-    if native_sr != sr:
+                    path, len(data) / native_sr, declared)
+    return data, int(native_sr)
+
+
+def load_audio(path: str | os.PathLike, sr: int = SAMPLE_RATE) -> np.ndarray:
+    """Decode a song to mono float32 samples at ``sr`` Hz (for analysis)."""
+    data, native_sr = decode(path, sr)
+    return resample(mono(data, Path(path)), native_sr, sr)
+
+
+def load_playback(path: str | os.PathLike) -> tuple[np.ndarray, int]:
+    """A song for listening: samples [n, 1 or 2] (stereo stays stereo, more channels keep the
+    front pair) at the file's own rate; ``resample`` them to the output device's rate."""
+    data, native_sr = decode(path)
+    return np.ascontiguousarray(data[:, :2]), native_sr
+
+
+def resample(y: np.ndarray, orig_sr: int, target_sr: int) -> np.ndarray:
+    """Samples [n] or [n, channels] from one rate to another (soxr's high quality, via librosa)."""
+    if orig_sr != target_sr:
         import librosa
-        y = librosa.resample(y, orig_sr=native_sr, target_sr=sr)
+        y = librosa.resample(y, orig_sr=orig_sr, target_sr=target_sr, axis=0, res_type="soxr_hq")
     return np.ascontiguousarray(y, dtype=np.float32)
 
 
@@ -81,9 +99,10 @@ def _bytes_per_sample(subtype: str) -> int:
 
 
 def _decode_with_ffmpeg(path: Path, sr: int) -> np.ndarray:
+    """Interleaved stereo float32 samples at ``sr``."""
     import imageio_ffmpeg
     cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(path), "-f", "f32le",
-           "-ac", "1", "-ar", str(sr), "-"]
+           "-ac", "2", "-ar", str(sr), "-"]
     proc = subprocess.run(cmd, capture_output=True)
     if proc.returncode != 0:
         reason = proc.stderr.decode(errors="replace").strip().splitlines()
