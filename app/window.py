@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QUndoCommand, QUndoStack
-from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox, QProgressDialog,
-                               QScrollArea, QSplitter, QToolBar)
+from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox, QProgressBar,
+                               QProgressDialog, QScrollArea, QSplitter, QToolBar)
 
 from core.cache import cache_dir
 from core.errors import ChoreoError
@@ -109,6 +109,11 @@ class MainWindow(QMainWindow):
         self.time_label.setObjectName("time-readout")
         self.time_label.setToolTip("Playhead: minutes:seconds and bar.beat")
         self.audio_label = QLabel(self.player.message)
+        self.load_progress = QProgressBar()
+        self.load_progress.setObjectName("load-progress")
+        self.load_progress.setMinimumWidth(320)
+        self.load_progress.hide()
+        self.statusBar().addPermanentWidget(self.load_progress)
         self.statusBar().addPermanentWidget(self.time_label)
         self.statusBar().addPermanentWidget(self.audio_label)
         self._actions()
@@ -245,17 +250,20 @@ class MainWindow(QMainWindow):
         self.status("Loading song and library…")
 
         def work(progress):
-            progress(0.1, "analysing song")
+            progress(0.05, "analysing the song (beats, bars, meter)")
             song = project.song
-            progress(0.5, "loading library")
+            progress(0.5, "loading the dance library")
             project.library
+            progress(0.8, "making the dance")
             plan = project.restore_plan() or project.compute_plan()
+            progress(0.95, "decoding the song for playback")
             from core.music.audio import load_playback
             return song, plan, self.player.converted(*load_playback(project.song_path))
 
         def done(result):
             song, plan, (samples, rate) = result
             self.busy = False
+            self.load_progress.hide()
             if project is not self.project:
                 self.adopt(project)
             if remember:
@@ -266,10 +274,19 @@ class MainWindow(QMainWindow):
             self.ready = True
             self.status(f"Ready: {song.n_bars} bars at {song.grid.tempo:.1f} bpm, {len(project.library)} segments")
 
-        run_task(work, done, self._failed, lambda f, m: self.status(m))
+        self.load_progress.setValue(0)
+        self.load_progress.show()
+        run_task(work, done, self._failed, self._loading)
+
+    def _loading(self, fraction: float, message: str) -> None:
+        """Long first-time work (a song never analysed, a library never imported) says what it does."""
+        self.load_progress.setValue(int(100 * fraction))
+        self.load_progress.setFormat(f"{message}\N{HORIZONTAL ELLIPSIS} %p%")
+        self.status(message)
 
     def _failed(self, message: str) -> None:
         self.busy = False
+        self.load_progress.hide()
         self.error(message)
 
     def show_song(self, fit: bool = False) -> None:

@@ -284,6 +284,14 @@ def cmd_render(args) -> None:
 
 def cmd_demo(args) -> None:
     from resources.demo import demo_song
+    if args.prepare:
+        # what the studio's first launch needs, into the cache: the library with its joins,
+        # the song's analysis and the librosa/numba functions compiled (they cache on disk)
+        from .project import Project
+        _load_lib(None)
+        Project(song_path=str(demo_song())).compute_plan()
+        print("the demo is ready")
+        return
     out = Path(args.out)
     args.song, args.library, args.pin, args.beta, args.seed = demo_song(), None, [], None, None
     args.beats_per_bar, args.fps, args.plan_json, args.bpm = 4, None, str(out.with_suffix(".plan.json")), None
@@ -405,6 +413,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="make a dance from the built-in demo song and library")
     d.add_argument("--out", default="out/demo_dance.bvh")
+    d.add_argument("--prepare", action="store_true",
+                   help="only compute and cache what the studio's demo needs (set-up does this once)")
     d.set_defaults(fn=cmd_demo)
     return p
 

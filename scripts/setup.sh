@@ -37,6 +37,7 @@ fi
 
 if [ "${1:-}" != "--no-run" ]; then
   if [ -n "${DISPLAY:-}${WAYLAND_DISPLAY:-}" ]; then
+    .venv/bin/choreo demo --prepare  # the first launch then opens at once
     exec .venv/bin/choreo-studio
   fi
   echo "no display: making the demo dance on the command line instead of opening the studio" >&2

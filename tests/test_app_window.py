@@ -410,3 +410,20 @@ def test_a_folder_with_a_bad_file_imports_the_rest_and_lists_the_skipped_file(wi
     assert "broken.bvh" in box.text() and str(folder / "broken.bvh") in box.detailedText()
     assert {d.name for d in w.project.library.dances} == {"d0", "d1"}
     box.accept()
+
+
+def test_a_song_never_analysed_shows_a_progress_bar_saying_what_it_does(qtbot, write_click, demo_library):
+    from PySide6.QtWidgets import QProgressBar
+    from app.main import make_project
+    from app.window import MainWindow
+    song = write_click("fresh.wav", bpm=111, seconds=40)
+    w = MainWindow(make_project(str(song)))
+    w.show()
+    try:
+        bar = w.findChild(QProgressBar, "load-progress")
+        qtbot.waitUntil(lambda: "analysing the song" in bar.format() or w.ready, timeout=10000)
+        assert bar.isVisible() and not w.ready
+        qtbot.waitUntil(lambda: w.ready, timeout=60000)
+        assert not bar.isVisible()
+    finally:
+        w.close()
