@@ -76,6 +76,7 @@ class MainWindow(QMainWindow):
         self.player = Player()
         self.selected_bar: int | None = None
         self.previewing: str | None = None  # the candidate shown large in the viewport
+        self.exporting = False
         self.candidates_of: dict[int, list[str]] = {}
         self.busy = False
         self.ready = False
@@ -536,8 +537,9 @@ class MainWindow(QMainWindow):
             self.timeline.set_playhead(t)
         if self.project._song is not None:
             self.time_label.setText(time_readout(t, self.project.song.grid))
-        self.viewport.update()
-        self.grid.tick()
+        if not self.exporting:  # the export's renderer and encoder get both cores meanwhile
+            self.viewport.update()
+            self.grid.tick()
 
     def _refresh_devices(self) -> None:
         """The output devices as PortAudio sees them now, the one that plays checked."""
@@ -774,13 +776,16 @@ class MainWindow(QMainWindow):
                                 progress=lambda f: (progress(f, ""), not cancel.is_set())[1])
 
         def done(out):
+            self.exporting = False
             dialog.close()
             self.status(f"Exported {out}")
 
         def failed(message):
+            self.exporting = False
             dialog.close()
             self.status(message) if "cancelled" in message else self.error(message)
 
+        self.exporting = True
         self.video_task = run_task(work, done, failed, lambda f, m: dialog.setValue(int(f * 1000)))
 
     def closeEvent(self, event) -> None:
