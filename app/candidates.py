@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (QFrame, QGridLayout, QHBoxLayout, QLabel, QPushButton, QScrollArea,
-                               QToolButton, QVBoxLayout, QWidget)
+                               QSizePolicy, QToolButton, QVBoxLayout, QWidget)
 
 from .glyphs import draw_heart, draw_pin, icon
 from .viewport import DanceView
@@ -30,7 +30,9 @@ class CandidateCell(QFrame):
         self.view = DanceView(self, interactive=False)
         self.view.setMinimumSize(96, 80)
         self.label = QLabel("", self)
-        self.label.setAlignment(Qt.AlignCenter)
+        self.label.setAlignment(Qt.AlignLeft | Qt.AlignVCenter)
+        # a long segment name must not widen the panel: it is cut, and whole in the tooltip
+        self.label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
         self.like = QToolButton(self)
         self.like.setIcon(icon(draw_heart))
         self.like.setCheckable(True)
@@ -54,6 +56,7 @@ class CandidateCell(QFrame):
         self.like.setChecked(liked)
         text = self.segment_id or ""
         self.label.setText(f"<b>{text}</b>" if selected else text)
+        self.label.setToolTip(text)
 
 
 class CandidateGrid(QWidget):
@@ -75,6 +78,8 @@ class CandidateGrid(QWidget):
         self.pinned: str | None = None
         self.title = QLabel("Select a bar on the timeline")
         self.info = QLabel("")
+        for label in (self.title, self.info):
+            label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
         self.minus, self.plus = QPushButton("\N{MINUS SIGN}"), QPushButton("+")
         self.search = QPushButton("Search")
         self.set_button = QPushButton("Set")

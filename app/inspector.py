@@ -3,8 +3,8 @@ the fill's parameters, and the quality report of the current dance."""
 from __future__ import annotations
 
 from PySide6.QtCore import QEvent, QObject, Qt, Signal
-from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QHBoxLayout, QLabel, QPushButton,
-                               QSpinBox, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QHBoxLayout, QLabel,
+                               QPushButton, QSpinBox, QVBoxLayout, QWidget)
 
 from core.methods import DEFAULT_METHOD, METHODS, method_class
 from core.search import DEFAULT_RHO
@@ -83,13 +83,14 @@ class Inspector(QWidget):
         beta = next(p.default for p in method_class("authoring").PARAMETERS if p.name == "beta")
         self.show_parameters(None, beta, DEFAULT_RHO, DEFAULT_METHOD)
         form.addRow("Beats per bar:", self.meter)
-        row1, row2 = QHBoxLayout(), QHBoxLayout()
+        row1, tempo = QHBoxLayout(), QGridLayout()
         for b in (self.earlier, self.later):
             row1.addWidget(b)
-        for b in (self.half, self.two_thirds, self.slower, self.faster, self.three_halves, self.double):
-            row2.addWidget(b)
+        # two rows of three, so the panel stays narrow: halving and doubling, then the fine steps
+        for i, b in enumerate((self.half, self.two_thirds, self.slower, self.double, self.three_halves, self.faster)):
+            tempo.addWidget(b, i // 3, i % 3)
         form.addRow("First downbeat:", row1)
-        form.addRow("Tempo:", row2)
+        form.addRow("Tempo:", tempo)
         form.addRow("beta:", self.beta)
         form.addRow("rho:", self.rho)
         self.quality = QLabel("")

@@ -96,16 +96,21 @@ class MainWindow(QMainWindow):
         self.setCentralWidget(split)
         self.grid = CandidateGrid(self)
         self.inspector = Inspector(self)
+        docks = []
         for title, widget in (("Candidates", self.grid), ("Inspector", self.inspector)):
             # scrolled, so that no panel's content can push the window past the user's size
             scroll = QScrollArea()
             scroll.setWidget(widget)
             scroll.setWidgetResizable(True)
             scroll.setFrameShape(QScrollArea.NoFrame)
+            scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
             dock = QDockWidget(title, self)
             dock.setObjectName(title)
             dock.setWidget(scroll)
             self.addDockWidget(Qt.RightDockWidgetArea, dock)
+            docks.append(dock)
+        self.resizeDocks(docks, [480, 480], Qt.Horizontal)
+        self.resizeDocks(docks, [450, 270], Qt.Vertical)  # room for two rows of previews
         self.time_label = QLabel("")
         self.time_label.setObjectName("time-readout")
         self.time_label.setToolTip("Playhead: minutes:seconds and bar.beat")
