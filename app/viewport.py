@@ -31,6 +31,7 @@ class DanceView(QOpenGLWidget):
         self.clock: Callable[[], float] | None = None
         self.camera: Camera | None = None
         self.follow = True
+        self._framed_aspect: float | None = None
         self._pan = np.zeros(3)
         self._last: QPointF | None = None
         self._t0 = time.monotonic()
@@ -72,8 +73,9 @@ class DanceView(QOpenGLWidget):
         frame = self.current_frame()
         pose = self.positions[frame]
         if not self.interactive:
-            if self.camera is None:
-                self.camera = frame_camera(self.positions, size[0] / max(size[1], 1))
+            aspect = size[0] / max(size[1], 1)
+            if self.camera is None or self._framed_aspect != aspect:  # framed again when resized
+                self.camera, self._framed_aspect = frame_camera(self.positions, aspect), aspect
         else:
             if self.camera is None:
                 self.camera = self.renderer.default_camera(pose[:1])
