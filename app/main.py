@@ -83,7 +83,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     window = MainWindow(project)
     window.show()
-    return app.exec()
+    code = app.exec()
+    from PySide6.QtCore import QThreadPool
+    QThreadPool.globalInstance().waitForDone(10000)  # a worker still generating ends before Qt does
+    return code
 
 
 if __name__ == "__main__":

@@ -77,6 +77,7 @@ class MainWindow(QMainWindow):
         self.selected_bar: int | None = None
         self.previewing: str | None = None  # the candidate shown large in the viewport
         self.exporting = False
+        self.closed = False
         self.candidates_of: dict[int, list[str]] = {}
         self.busy = False
         self.ready = False
@@ -282,7 +283,7 @@ class MainWindow(QMainWindow):
 
         self.load_progress.setValue(0)
         self.load_progress.show()
-        run_task(work, done, self._failed, self._loading)
+        self.run(work, done, self._failed, self._loading)
 
     def _loading(self, fraction: float, message: str) -> None:
         """Long first-time work (a song never analysed, a library never imported) says what it does."""
@@ -377,6 +378,12 @@ class MainWindow(QMainWindow):
                            "connect": p.cost.get("connect", "-"), "music": p.cost.get("music", "-"),
                            "stretch": f"x{p.stretch_factor:.2f}"})
         self.inspector.show_values(values)
+
+    def run(self, work, done, failed, progress=None):
+        """``run_task`` whose answers are dropped once the window has closed: a worker that
+        finishes during or after quitting must not touch widgets Qt has deleted."""
+        alive = lambda fn: (lambda *a: None if self.closed else fn(*a))
+        return run_task(work, alive(done), alive(failed), progress and alive(progress))
 
     def push(self, command) -> None:
         try:
@@ -533,7 +540,7 @@ class MainWindow(QMainWindow):
             self.status(f"Generated with {plan.method}: {len(plan.placements)} placements, "
                         f"total cost {plan.total_cost:.3f}")
 
-        run_task(lambda progress: project.compute_plan(), done, self._failed)
+        self.run(lambda progress: project.compute_plan(), done, self._failed)
 
     # -- transport ------------------------------------------------------------------------------------------
     def _tick(self) -> None:
@@ -646,6 +653,7 @@ class MainWindow(QMainWindow):
 
     def adopt(self, project: Project) -> None:
         self.player.stop()
+        self.project.unsubscribe(self.on_project_changed)
         self.project = project
         self.project.subscribe(self.on_project_changed)
         self.undo.clear()
@@ -697,7 +705,7 @@ class MainWindow(QMainWindow):
             dialog.close()
             self.status(message) if "cancelled" in message else self._failed(message)
 
-        self.import_task = run_task(work, done, failed,
+        self.import_task = self.run(work, done, failed,
                                     lambda f, m: (dialog.setValue(int(f * 100)), dialog.setLabelText(m)))
 
     def show_skipped(self, folder: str, skipped: list[tuple[str, str]]) -> None:
@@ -791,12 +799,16 @@ class MainWindow(QMainWindow):
             self.status(message) if "cancelled" in message else self.error(message)
 
         self.exporting = True
-        self.video_task = run_task(work, done, failed, lambda f, m: dialog.setValue(int(f * 1000)))
+        self.video_task = self.run(work, done, failed, lambda f, m: dialog.setValue(int(f * 1000)))
 
     def closeEvent(self, event) -> None:
         if not self.maybe_save():
             event.ignore()
             return
+        self.closed = True
+        self.frame_timer.stop()
+        self.autosave_timer.stop()
+        self.project.unsubscribe(self.on_project_changed)
         self.player.stop()
         autosave_path(self.project).unlink(missing_ok=True)
         event.accept()

@@ -86,6 +86,9 @@ class Project:
     def subscribe(self, fn: Callable[[str], None]) -> None:
         self._listeners.append(fn)
 
+    def unsubscribe(self, fn: Callable[[str], None]) -> None:
+        self._listeners = [f for f in self._listeners if f != fn]
+
     def changed(self, event: str) -> None:
         if event in ("parameters", "library"):
             self._methods.clear()

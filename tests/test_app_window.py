@@ -427,3 +427,23 @@ def test_a_song_never_analysed_shows_a_progress_bar_saying_what_it_does(qtbot, w
         assert not bar.isVisible()
     finally:
         w.close()
+
+
+def test_quitting_while_a_worker_generates_touches_no_deleted_widget(qtbot, demo_library, capfd):
+    from PySide6.QtCore import QThreadPool
+    from app.main import make_project
+    from app.window import MainWindow
+    w = MainWindow(make_project(None))
+    w.show()
+    w.activateWindow()
+    qtbot.waitUntil(lambda: w.ready and w.isActiveWindow(), timeout=60000)
+    project = w.project
+    qtbot.keyClick(w.timeline, Qt.Key_G)  # Generate, in a worker
+    assert w.busy
+    w.close()
+    w.deleteLater()
+    qtbot.wait(50)  # Qt deletes the window and its undo stack, status bar, timeline...
+    assert QThreadPool.globalInstance().waitForDone(60000)
+    qtbot.wait(100)  # the worker's answer arrives: it must be dropped, not raise
+    project.changed("plan")  # nor may the document still call into the closed window
+    assert "already deleted" not in capfd.readouterr().err
