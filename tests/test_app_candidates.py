@@ -2,10 +2,12 @@
 likes, the liked strip keeps liked moves after their round is gone, Set pins what is selected."""
 from PySide6.QtCore import Qt
 
+from tests.test_app_window import click_bar
+
 
 def test_a_click_selects_and_previews_large_without_liking(window, qtbot):
     w = window
-    w.select_bar(2)
+    click_bar(qtbot, w, 2)
     cell = w.grid.cells[2]
     qtbot.mouseClick(cell.view, Qt.LeftButton)
     assert w.grid.selected == cell.segment_id and w.project.likes == {}
@@ -19,7 +21,7 @@ def test_a_click_selects_and_previews_large_without_liking(window, qtbot):
 
 def test_double_click_and_the_like_button_both_like(window, qtbot):
     w = window
-    w.select_bar(1)
+    click_bar(qtbot, w, 1)
     a, b = w.grid.cells[0], w.grid.cells[4]
     qtbot.mouseDClick(a.view, Qt.LeftButton)
     qtbot.mouseClick(b.like, Qt.LeftButton)
@@ -30,7 +32,7 @@ def test_double_click_and_the_like_button_both_like(window, qtbot):
 
 def test_a_liked_move_stays_in_the_strip_after_its_round_and_set_pins_it(window, qtbot):
     w = window
-    w.select_bar(3)
+    click_bar(qtbot, w, 3)
     liked = w.grid.cells[1].segment_id
     qtbot.mouseDClick(w.grid.cells[1].view, Qt.LeftButton)
     qtbot.mouseClick(w.grid.search, Qt.LeftButton)
@@ -42,9 +44,9 @@ def test_a_liked_move_stays_in_the_strip_after_its_round_and_set_pins_it(window,
     assert w.project.pins == {3: liked}
     assert [c.segment_id for c in w.grid.chips] == [liked]  # shown once, as the bar's pin
     assert w.grid.chips[0].toolTip() == "Pinned to this bar"
-    w.select_bar(4)
+    click_bar(qtbot, w, 4)
     assert w.grid.chips == []  # the strip belongs to the bar
-    w.select_bar(3)
+    click_bar(qtbot, w, 3)
     assert [c.segment_id for c in w.grid.chips] == [liked]
 
 
@@ -52,7 +54,7 @@ def test_each_preview_frames_its_dancer(window, qtbot):
     import numpy as np
     from core.render.renderer import BONE_COLOR
     w = window
-    w.select_bar(5)
+    click_bar(qtbot, w, 5)
     qtbot.wait(200)
     target = np.array(BONE_COLOR) / sum(BONE_COLOR)
     for cell in w.grid.cells:
