@@ -681,6 +681,8 @@ class MainWindow(QMainWindow):
         """Import a folder of dances in a worker (every core), with a progress dialog that can cancel;
         the built library lives in the cache, keyed by the folder's content, not in the folder."""
         from core.library import build_library
+        if not self.maybe_save():
+            return
         cancel = threading.Event()
         dialog = QProgressDialog("Importing dances…", "Cancel", 0, 100, self)
         dialog.setObjectName("import-progress")
@@ -693,10 +695,12 @@ class MainWindow(QMainWindow):
 
         def done(lib):
             dialog.close()
-            self.project.library_path = folder
-            self.project._library = lib
-            self.project.changed("library")
-            self.status(f"Library {folder}: {len(lib)} segments")
+            dropped = self.project.use_library(lib, folder)
+            # the history's pins and likes name the old library's moves: it cannot be undone into
+            self.undo.clear()
+            self.undo.resetClean()
+            self.status(f"Library {folder}: {len(lib)} segments"
+                        + (f"; {dropped} pins and likes of moves it lacks were removed" if dropped else ""))
             if lib.skipped:
                 self.show_skipped(folder, lib.skipped)
             self.generate()

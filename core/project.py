@@ -90,12 +90,16 @@ class Project:
         self._listeners = [f for f in self._listeners if f != fn]
 
     def changed(self, event: str) -> None:
+        """Drop what ``event`` made stale, then tell the views."""
         if event in ("parameters", "library"):
             self._methods.clear()
         if event == "song":
             self._raw_song = self._song = None
         if event == "library":
             self._library = None
+        self._notify(event)
+
+    def _notify(self, event: str) -> None:
         for fn in list(self._listeners):
             fn(event)
 
@@ -228,6 +232,21 @@ class Project:
                 raise PlanError(f"placement {i}: source_end {p.source_end} is past the end of {p.dance}")
             if p.segment is not None:
                 lib.index(p.segment)
+
+    def use_library(self, lib: Library, path: str) -> int:
+        """Dance with another library (imported from ``path``). Pins, likes and feedback rounds
+        naming segments the new library lacks are dropped (they would break Generate and the
+        search); returns how many of those references went."""
+        known = lambda i: i in lib._by_id
+        dropped = sum(not known(s) for s in self.pins.values()) + \
+            sum(not known(i) for ids in self.likes.values() for i in ids)
+        self.pins = {q: s for q, s in self.pins.items() if known(s)}
+        self.likes = {q: kept for q, ids in self.likes.items() if (kept := [i for i in ids if known(i)])}
+        self.feedback = {q: state for q, state in self.feedback.items() if all(known(i) for i in state["shown"])}
+        self.library_path, self.saved_plan, self.plan = path, None, None
+        self._library, self._methods = lib, {}
+        self._notify("library")
+        return dropped
 
     def search(self, bar: int) -> SearchResult:
         """The next feedback round of ``bar`` with its current likes; records what it showed.

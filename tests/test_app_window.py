@@ -447,3 +447,26 @@ def test_quitting_while_a_worker_generates_touches_no_deleted_widget(qtbot, demo
     qtbot.wait(100)  # the worker's answer arrives: it must be dropped, not raise
     project.changed("plan")  # nor may the document still call into the closed window
     assert "already deleted" not in capfd.readouterr().err
+
+
+@pytest.mark.parametrize("answer", ["cancel", "discard"])
+def test_importing_a_library_over_unsaved_pins_asks_and_drops_pins_it_cannot_keep(
+        window, qtbot, tmp_path, monkeypatch, answer):
+    from PySide6.QtWidgets import QFileDialog, QMessageBox
+    w = window
+    click_bar(qtbot, w, 2)
+    qtbot.keyClick(w.focusWidget(), Qt.Key_Return)  # a pin: an unsaved change
+    old_library = w.project.library
+    folder = dance_folder(tmp_path, old_library, 2)
+    monkeypatch.setattr(QFileDialog, "getExistingDirectory", lambda *a, **k: str(folder))
+    answer_when_asked(qtbot, QMessageBox.Cancel if answer == "cancel" else QMessageBox.Discard)
+    file_menu = next(a.menu() for a in w.menuBar().actions() if a.text() == "&File")
+    next(a for a in file_menu.actions() if "library" in a.text()).trigger()
+    if answer == "cancel":
+        assert w.project.library is old_library and 2 in w.project.pins
+        return
+    qtbot.waitUntil(lambda: w.project.library_path == str(folder) and not w.busy and w.project.plan is not None,
+                    timeout=60000)
+    assert w.project.pins == {}  # its move is not in the new library
+    assert all(p.dance in ("d0", "d1") for p in w.project.plan.placements)
+    assert w.windowTitle().endswith("*") and w.undo.count() == 0  # a changed document, no stale history

@@ -124,3 +124,26 @@ def test_the_meter_is_the_detected_one_until_the_user_sets_one(write_click, tmp_
     assert all(abs(start / 1.8 - round(start / 1.8)) < 0.04 for start in p.song.grid.bars[:, 0])
     p.history.undo()
     assert p.beats_per_bar is None and p.song.grid.beats_per_bar == 3
+
+
+def test_another_library_keeps_the_pins_and_likes_it_has_and_drops_the_others(demo_song_path, demo_library):
+    from core.library import Library
+    from core.project import Project
+    project = Project(song_path=str(demo_song_path))
+    ids = [s.id for s in demo_library.segments]
+    project.pins = {1: ids[0], 2: ids[40]}
+    project.likes = {1: [ids[0], ids[41]], 3: [ids[42]]}
+    project.feedback = {1: {"round": 1, "shown": [ids[0]]}, 3: {"round": 1, "shown": [ids[42]]}}
+    keep = [m for m, s in enumerate(demo_library.segments) if s.dance == demo_library.segments[0].dance]
+    assert 0 in keep and 40 not in keep and 41 not in keep and 42 not in keep
+    smaller = Library(demo_library.skeleton, demo_library.roles, demo_library.fps, demo_library.dances,
+                      [demo_library.segments[m] for m in keep],
+                      type(demo_library.features)(sim_scale=demo_library.features.sim_scale,
+                                                  **{k: v[keep] for k, v in demo_library.features.__dict__.items()
+                                                     if k != "sim_scale"}))
+    events = []
+    project.subscribe(events.append)
+    assert project.use_library(smaller, "/somewhere") == 3  # one pin, two likes
+    assert project.pins == {1: ids[0]} and project.likes == {1: [ids[0]]}
+    assert project.feedback == {1: {"round": 1, "shown": [ids[0]]}}
+    assert project.library is smaller and project.library_path == "/somewhere" and events == ["library"]
