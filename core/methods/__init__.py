@@ -4,6 +4,7 @@
     similarity  music-similarity retrieval (Lee, Lee & Park 2012)
     random      a random walk through the motion graph (the baseline)
     features    perceptual music/motion feature matching (J. W. Kim 2009)
+    two-level   the two-level transformer choreographer (Cheng & Wang 2024; needs PyTorch)
 """
 from __future__ import annotations
 
@@ -12,8 +13,10 @@ from .base import Method, MethodError, Parameter, Request
 from .features import FeatureMatching
 from .random_walk import RandomWalk
 from .similarity import Similarity
+from .two_level.method import TwoLevel
 
-METHODS: dict[str, type[Method]] = {m.name: m for m in (Authoring, Similarity, RandomWalk, FeatureMatching)}
+METHODS: dict[str, type[Method]] = {m.name: m for m in (Authoring, Similarity, RandomWalk, FeatureMatching,
+                                                        TwoLevel)}
 DEFAULT_METHOD = "authoring"
 
 
