@@ -1,4 +1,4 @@
-"""The ``choreo`` command line: library, analyze, methods, search, generate, evaluate, render, demo.
+"""The ``choreo`` command line: library, analyze, methods, search, generate, train, evaluate, render, demo.
 
 ``search`` and ``generate`` go through the same ``Project`` document as the studio.
 """
@@ -220,6 +220,30 @@ def cmd_generate(args) -> None:
     print(_metrics_text(project.quality_report(args.fps)))
 
 
+def cmd_train(args) -> None:
+    import time
+    from .methods.two_level.method import torch_missing
+    reason = torch_missing()
+    if reason:
+        raise ChoreoError(f"method two-level {reason}")
+    from .methods.two_level.vocabulary import library_models, model_path, save_models
+    lib = _load_lib(args.lib)
+    cached = model_path(lib, args.epochs, args.autoencoder_epochs).is_file() and not args.retrain
+    start = time.monotonic()
+
+    def report(fraction: float, message: str) -> None:
+        elapsed = time.monotonic() - start
+        eta = f"ETA {elapsed * (1 - fraction) / fraction:4.0f} s " if fraction > 0.02 else ""
+        _progress(fraction, eta + message)
+    models = library_models(lib, args.epochs, report, args.retrain, args.autoencoder_epochs)
+    if args.out:
+        save_models(Path(args.out), models)
+    loss = f", final loss {models['loss'][-1]:.4g}" if models["loss"] else ""
+    print(f"two-level models for {len(lib.dances)} dances: "
+          + ("from the cache" if cached else f"trained in {time.monotonic() - start:.1f} s") + loss
+          + (f"; saved to {args.out}" if args.out else ""))
+
+
 def cmd_methods(args) -> None:
     from .methods import describe_methods
     methods = describe_methods()
@@ -411,6 +435,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--camera", choices=["follow", "fixed"], default="follow")
     r.set_defaults(fn=cmd_render)
 
+    t = sub.add_parser("train", help="train the two-level choreographer's models on a library (cached)")
+    t.add_argument("lib", nargs="?", help="a library file or folder (default: the built-in demo)")
+    t.add_argument("--epochs", type=ranged(int, 1, 10000), default=50, help="transformer epochs (default 50)")
+    t.add_argument("--autoencoder-epochs", type=ranged(int, 1, 10000), default=200,
+                   help="segment autoencoder epochs (default 200)")
+    t.add_argument("--retrain", action="store_true", help="train again even when the cache holds models")
+    t.add_argument("--out", help="also save the models to this file")
+    t.set_defaults(fn=cmd_train)
     d = sub.add_parser("demo", help="make a dance from the built-in demo song and library")
     d.add_argument("--out", default="out/demo_dance.bvh")
     d.add_argument("--prepare", action="store_true",

@@ -142,3 +142,11 @@ def test_bad_input_exits_non_zero_with_one_line(args, message, tmp_path):
     proc = choreo(*args, check=False)
     assert proc.returncode == 1
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_train_caches_the_two_level_models_and_says_so_the_second_time(tmp_path):
+    pytest.importorskip("torch")
+    args = ("train", "--epochs", "2", "--autoencoder-epochs", "5")
+    first = choreo(*args, "--out", tmp_path / "models.pt")
+    assert "trained in" in first.stdout and (tmp_path / "models.pt").is_file()
+    assert "from the cache" in choreo(*args).stdout

@@ -9,7 +9,7 @@ import pytest
 from core.methods.two_level.matcher import LENGTH_RANGE, length_ratios, match
 from core.methods.two_level.vocabulary import Vocabulary
 
-EPOCHS = 10  # enough to generate; the models' learning is tested in test_two_level_models
+EPOCHS, AE_EPOCHS = 10, 40  # enough to generate; the models' learning is tested in test_two_level_models
 
 
 def vocabulary(rng, W=300, E=8, C=6):
@@ -46,7 +46,7 @@ def two_level_plans(demo_song_path, demo_library):
     pytest.importorskip("torch")
     from core.project import Project
     project = Project(song_path=str(demo_song_path), method="two-level",
-                      method_parameters={"two-level": {"epochs": EPOCHS}})
+                      method_parameters={"two-level": {"epochs": EPOCHS, "autoencoder_epochs": AE_EPOCHS}})
     free = project.compute_plan()
     ids = [s.id for s in project.library.segments]
     project.pins = {2: ids[10], 6: ids[33]}
@@ -82,11 +82,11 @@ def test_pins_are_danced_as_they_are_and_the_words_before_meet_them_on_time(two_
 def test_a_damaged_model_file_is_reported_and_retrained(demo_library, caplog):
     pytest.importorskip("torch")
     from core.methods.two_level import vocabulary as v
-    path = v._model_path(demo_library, EPOCHS)
+    path = v.model_path(demo_library, EPOCHS, AE_EPOCHS)
     assert path.is_file()  # trained by the fixture above
     path.write_bytes(b"not a model")
     with caplog.at_level(logging.WARNING, logger="choreo"):
-        models = v.library_models(demo_library, EPOCHS)
+        models = v.library_models(demo_library, EPOCHS, autoencoder_epochs=AE_EPOCHS)
     assert "not a usable two-level model" in caplog.text and "training the models again" in caplog.text
     assert v.load_models(path)["transformer"].context == models["transformer"].context  # replaced by a good one
 

@@ -34,6 +34,7 @@ class TwoLevel(Method):
                "of the nearest synonym cluster, tempo and LMA features; its emphasis lands on a beat.")
     PARAMETERS = (
         Parameter("epochs", 50, "training epochs of the transformer (the paper: 50)", low=1),
+        Parameter("autoencoder_epochs", 200, "training epochs of the segment autoencoder", low=1),
         Parameter("seed", 0, "first word and clustering: the same seed gives the same dance", low=0),
     )
 
@@ -45,7 +46,8 @@ class TwoLevel(Method):
         """(models, vocabulary) of the library, trained or read from the cache once per library."""
         from .vocabulary import build_vocabulary, library_models
         if getattr(self, "_prepared_for", None) is not lib:
-            models = library_models(lib, self.params["epochs"], progress)
+            models = library_models(lib, self.params["epochs"], progress,
+                                    autoencoder_epochs=self.params["autoencoder_epochs"])
             self._prepared = models, build_vocabulary(lib, models, self.params["seed"])
             self._prepared_for = lib
         return self._prepared

@@ -34,6 +34,7 @@ from .pose import pose_vectors, word_tensor
 from .words import dance_words, emphases
 
 MODEL_VERSION = b"two-level-1"
+AUTOENCODER_EPOCHS = 200
 log = logging.getLogger("choreo")
 Progress = Callable[[float, str], None]
 
@@ -105,17 +106,18 @@ def dance_words_of(lib: Library, d: int, motion=None) -> DanceWords:
                       np.array([w.length / motion.fps / beat for w in words]))
 
 
-def models_key(lib: Library, epochs: int) -> str:
-    parts = [MODEL_VERSION, str(epochs).encode(), lib.features.shape.tobytes(), lib.features.exit_dir.tobytes()]
+def models_key(lib: Library, epochs: int, autoencoder_epochs: int) -> str:
+    parts = [MODEL_VERSION, f"{epochs}/{autoencoder_epochs}".encode(), lib.features.shape.tobytes(), lib.features.exit_dir.tobytes()]
     parts += [f"{d.name}|{d.mirrored}|{d.motion.n_frames}|{d.grid.tempo:.6f}".encode() for d in lib.dances]
     return cache.content_key(*parts)
 
 
-def _model_path(lib: Library, epochs: int) -> Path:
-    return cache.cache_dir() / "two-level" / f"{models_key(lib, epochs)}.pt"
+def model_path(lib: Library, epochs: int, autoencoder_epochs: int = AUTOENCODER_EPOCHS) -> Path:
+    """Where the cache keeps the library's models trained with these settings."""
+    return cache.cache_dir() / "two-level" / f"{models_key(lib, epochs, autoencoder_epochs)}.pt"
 
 
-def train_models(lib: Library, epochs: int = 50, autoencoder_epochs: int = 200, seed: int = 0,
+def train_models(lib: Library, epochs: int = 50, autoencoder_epochs: int = AUTOENCODER_EPOCHS, seed: int = 0,
                  progress: Progress | None = None) -> dict:
     """The autoencoder and the transformer trained on the library's words (see the module docstring)."""
     from .models import train_autoencoder, train_transformer
@@ -169,16 +171,17 @@ def load_models(path: Path) -> dict:
     return {"autoencoder": ae, "transformer": transformer, "loss": saved.get("loss", [])}
 
 
-def library_models(lib: Library, epochs: int = 50, progress: Progress | None = None, retrain: bool = False) -> dict:
+def library_models(lib: Library, epochs: int = 50, progress: Progress | None = None, retrain: bool = False,
+                   autoencoder_epochs: int = AUTOENCODER_EPOCHS) -> dict:
     """The library's trained models from the cache, trained (and cached) when there are none
     or the cached file cannot be used."""
-    path = _model_path(lib, epochs)
+    path = model_path(lib, epochs, autoencoder_epochs)
     if path.is_file() and not retrain:
         try:
             return load_models(path)
         except ChoreoError as exc:
             log.warning("%s; training the models again", exc)
-    models = train_models(lib, epochs, progress=progress)
+    models = train_models(lib, epochs, autoencoder_epochs, progress=progress)
     try:
         save_models(path, models)
     except OSError:
