@@ -78,6 +78,7 @@ class MainWindow(QMainWindow):
         self.previewing: str | None = None  # the candidate shown large in the viewport
         self.exporting = False
         self.closed = False
+        self.generate_again = False  # a Generate asked for while one was running
         self.candidates_of: dict[int, list[str]] = {}
         self.busy = False
         self.ready = False
@@ -279,6 +280,9 @@ class MainWindow(QMainWindow):
             self.show_song(fit=True)
             self.project.set_plan(plan)
             self.ready = True
+            if self.generate_again:  # asked for while the document loaded
+                self.generate_again = False
+                self.generate()
             self.status(f"Ready: {song.n_bars} bars at {song.grid.tempo:.1f} bpm, {len(project.library)} segments")
 
         self.load_progress.setValue(0)
@@ -526,21 +530,53 @@ class MainWindow(QMainWindow):
 
     # -- generate ----------------------------------------------------------------------------------------
     def generate(self) -> None:
-        if self.busy or self.project._raw_song is None:
+        if self.project._raw_song is None:
+            return
+        if self.busy:  # e.g. the method changed again while the last one generated: run after it
+            self.generate_again = True
             return
         self.busy = True
         self.status("Generating…")
         project = self.project
+        method, library = project.method_object(), project.library
+        dialog = None
+        if method.needs_preparation(library):  # e.g. a model to train on this library, once
+            dialog = QProgressDialog(f"Preparing {method.title} for this library…", "", 0, 1000, self)
+            dialog.setObjectName("method-preparation")
+            dialog.setCancelButton(None)
+            dialog.setWindowModality(Qt.WindowModal)
+            dialog.show()
+
+        def work(progress):
+            method.prepare(library, progress)
+            return project.compute_plan()
+
+        def finish():
+            self.busy = False
+            if dialog is not None:
+                dialog.close()
+            if self.generate_again:
+                self.generate_again = False
+                QTimer.singleShot(0, self.generate)
 
         def done(plan):
-            self.busy = False
+            finish()
             if project is not self.project:
                 return
             project.set_plan(plan)
             self.status(f"Generated with {plan.method}: {len(plan.placements)} placements, "
                         f"total cost {plan.total_cost:.3f}")
 
-        self.run(lambda progress: project.compute_plan(), done, self._failed)
+        def failed(message):
+            finish()
+            self.error(message)
+
+        def progress(fraction, message):
+            if dialog is not None:
+                dialog.setValue(int(1000 * fraction))
+                dialog.setLabelText(message)
+
+        self.run(work, done, failed, progress)
 
     # -- transport ------------------------------------------------------------------------------------------
     def _tick(self) -> None:

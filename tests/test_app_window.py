@@ -470,3 +470,22 @@ def test_importing_a_library_over_unsaved_pins_asks_and_drops_pins_it_cannot_kee
     assert w.project.pins == {}  # its move is not in the new library
     assert all(p.dance in ("d0", "d1") for p in w.project.plan.placements)
     assert w.windowTitle().endswith("*") and w.undo.count() == 0  # a changed document, no stale history
+
+
+def test_choosing_the_two_level_method_trains_it_with_a_progress_dialog_then_generates(window, qtbot):
+    pytest.importorskip("torch")
+    from PySide6.QtWidgets import QProgressDialog
+    w = window
+    # a short training: the defaults take about a minute on the demo
+    w.project.method_parameters["two-level"] = {"epochs": 3, "autoencoder_epochs": 11}
+    combo = w.inspector.method
+    combo.setFocus()
+    while combo.currentData() != "two-level":
+        qtbot.keyClick(combo, Qt.Key_Down)
+    qtbot.waitUntil(lambda: w.findChild(QProgressDialog, "method-preparation") is not None, timeout=10000)
+    dialog = w.findChild(QProgressDialog, "method-preparation")
+    qtbot.waitUntil(lambda: "epoch" in dialog.labelText(), timeout=60000)
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan is not None and w.project.plan.method == "two-level",
+                    timeout=120000)
+    assert not dialog.isVisible()
+    assert w.project.plan.start == pytest.approx(w.project.song.grid.bars[0, 0])

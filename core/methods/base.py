@@ -152,6 +152,14 @@ class Method:
         """None when the method can run here, else the one-line reason."""
         return None
 
+    def needs_preparation(self, library: Library) -> bool:
+        """Whether ``prepare`` has long one-time work to do for this library (e.g. training)."""
+        return False
+
+    def prepare(self, library: Library, progress=None) -> None:
+        """Do the one-time work for a library, reporting ``progress(fraction, message)``;
+        ``generate`` does it too when it was not done."""
+
     def generate(self, request: Request) -> Plan:
         raise NotImplementedError
 

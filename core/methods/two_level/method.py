@@ -42,6 +42,14 @@ class TwoLevel(Method):
     def unavailable(cls) -> str | None:
         return torch_missing()
 
+    def needs_preparation(self, library) -> bool:
+        from .vocabulary import model_path
+        return getattr(self, "_prepared_for", None) is not library and \
+            not model_path(library, self.params["epochs"], self.params["autoencoder_epochs"]).is_file()
+
+    def prepare(self, library, progress=None) -> None:
+        self.prepared(library, progress)
+
     def prepared(self, lib, progress=None):
         """(models, vocabulary) of the library, trained or read from the cache once per library."""
         from .vocabulary import build_vocabulary, library_models
@@ -52,10 +60,10 @@ class TwoLevel(Method):
             self._prepared_for = lib
         return self._prepared
 
-    def generate(self, request: Request, progress=None) -> Plan:
+    def generate(self, request: Request) -> Plan:
         import torch
         lib, song = request.library, request.song
-        models, vocab = self.prepared(lib, progress)
+        models, vocab = self.prepared(lib)
         fps = lib.fps
         beats = song.grid.beats
         song_beat = 60.0 / song.grid.tempo
