@@ -205,22 +205,29 @@ BARS_PER_DANCE = 22
 
 def demo_library_folder() -> Path:
     """The demo library folder (BVH + WAV + JSON per dance), generated on first use."""
-    import soundfile as sf
     folder = cache_dir() / DEMO_VERSION / "library"
     done = folder / ".complete"
     if done.is_file():
         return folder
+    write_dances(folder, DANCE_TEMPI)
+    done.write_text(DEMO_VERSION)
+    return folder
+
+
+def write_dances(folder: Path, tempi, music: bool = True) -> None:
+    """Demo-style dances into ``folder``: one per tempo (BVH and JSON, and WAV with ``music``),
+    each a random sequence of the twelve moves whose energy follows its sections."""
+    import soundfile as sf
     folder.mkdir(parents=True, exist_ok=True)
-    for d, bpm in enumerate(DANCE_TEMPI):
+    for d, bpm in enumerate(tempi):
         rng = np.random.default_rng(100 + d)
         energy = _sections(BARS_PER_DANCE, rng)
         moves = [(int(rng.integers(12)), float(rng.choice([-1.0, 1.0]))) for _ in range(BARS_PER_DANCE)]
         name = f"demo_{d:02d}_{bpm}bpm"
         write_bvh(folder / f"{name}.bvh", _dance_motion(bpm, moves, energy))
-        sf.write(str(folder / f"{name}.wav"), synth_music(bpm, energy, seed=d), SR)
+        if music:
+            sf.write(str(folder / f"{name}.wav"), synth_music(bpm, energy, seed=d), SR)
         (folder / f"{name}.json").write_text(json.dumps({"beats_per_bar": 4, "bpm": bpm, "tags": {"demo": "yes"}}))
-    done.write_text(DEMO_VERSION)
-    return folder
 
 
 def demo_song() -> Path:

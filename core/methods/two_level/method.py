@@ -9,6 +9,8 @@ motion alone, on first use, and cached (``vocabulary``).
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ...plan import Placement, Plan
@@ -16,7 +18,7 @@ from ..base import Method, MethodError, Parameter, Request, pin_placement
 from .matcher import expected_lma, length_ratios, match
 from .pose import pose_vectors, word_tensor
 from .synchroniser import TimedWord, join, timed_word
-from .words import Word, dance_words, emphases
+from .words import Word, emphases
 
 
 def torch_missing() -> str | None:
@@ -36,6 +38,9 @@ class TwoLevel(Method):
         Parameter("epochs", 50, "training epochs of the transformer (the paper: 50)", low=1),
         Parameter("autoencoder_epochs", 200, "training epochs of the segment autoencoder", low=1),
         Parameter("seed", 0, "first word and clustering: the same seed gives the same dance", low=0),
+        Parameter("ablate", "none", "leave one component out, for the ablation study: the transformer (a random "
+                  "next word), the LMA matching (nearest embedding), or the synchroniser (no beats)",
+                  choices=("none", "transformer", "lma", "synchroniser")),
     )
 
     @classmethod
@@ -61,89 +66,125 @@ class TwoLevel(Method):
         return self._prepared
 
     def generate(self, request: Request) -> Plan:
-        import torch
-        lib, song = request.library, request.song
-        models, vocab = self.prepared(lib)
-        fps = lib.fps
-        beats = song.grid.beats
-        song_beat = 60.0 / song.grid.tempo
-        seconds = (vocab.stop - vocab.start) / fps
-        ratios, _ = length_ratios(vocab, seconds, song_beat)
-        allowed = np.ones(len(vocab), bool)
-        if request.allowed is not None:
-            dance_ok = np.zeros(len(lib.dances), bool)
-            dance_ok[[s.dance for s, ok in zip(lib.segments, request.allowed) if ok]] = True
-            allowed = dance_ok[vocab.dance]
-        features = song.features
-        energy = lambda a, b: float(features.rms[(features.frame_times >= a) & (features.frame_times < b)].mean()) \
-            if np.any((features.frame_times >= a) & (features.frame_times < b)) else 0.0
-        typical = float(np.median(seconds))
-        rng = np.random.default_rng(self.params["seed"])
-        history = [vocab.embedding[int(np.argmin(((vocab.embedding - vocab.means[rng.integers(len(vocab.means))])
-                                                  ** 2).sum(axis=1)))]]
-        lma_history, energy_history = [], []
-
-        def predict() -> np.ndarray:
-            context = np.stack(history[-models["transformer"].context:])
-            context = np.concatenate([np.repeat(context[:1], models["transformer"].context - len(context), 0), context])
-            with torch.no_grad():
-                return models["transformer"](torch.as_tensor(context[None], dtype=torch.float32))[0].numpy()
-
+        session = Session(self, request)
         placements: list[Placement] = []
-        start = float(request.bars[0, 0])
         pins = sorted(request.pins, key=lambda p: p.start)
-        for g0, g1, before, after in request.gaps():
+        for g0, g1, _, _ in request.gaps():
             while pins and pins[0].end <= g0 + 1e-6:
                 pin = pins.pop(0)
                 placements.append(pin_placement(request, pin))
-                history.append(self._embed_segment(lib, models, lib.index(pin.segment)))
-            placements += self._fill(vocab, lib, g0, g1, beats, song_beat, seconds, ratios, allowed, predict,
-                                     history, lma_history, energy_history, energy, typical)
+                session.history.append(session.embed_segment(request.library.index(pin.segment)))
+            placements += session.fill(g0, g1)
         placements += [pin_placement(request, p) for p in pins]
         placements.sort(key=lambda p: p.start)
-        if not placements or placements[0].start > start + 1e-6:
-            raise MethodError("two-level: the song's first bar was not danced")
+        self.timings, self.chosen = session.timings, session.chosen
         return Plan(self.name, dict(self.params), placements, 0.0, bar_based=False)
 
-    def _embed_segment(self, lib, models, m: int) -> np.ndarray:
-        """The embedding of a library segment danced as one word (a pin, as context)."""
-        import torch
-        from ...motion.kinematics import joint_positions
-        clip = lib.clip(m)
-        found = emphases(joint_positions(clip), clip.fps)
-        word = dance_words(clip.n_frames, found[:1])[0] if len(found) else Word(0, clip.n_frames, None)
-        word = Word(0, clip.n_frames, word.emphasis)
-        tensor = word_tensor(pose_vectors(clip, lib.roles), word)
-        with torch.no_grad():
-            return models["autoencoder"].embed(torch.as_tensor(tensor[None], dtype=torch.float32))[0].numpy()
+    def step(self, request: Request, previous: Placement | None, start: float, end: float) -> Placement:
+        """One word danced over [start, end), predicted from the previous placement, its
+        emphasis on the beat of the span nearest to where its own tempo puts it."""
+        session = Session(self, request)
+        if previous is not None:
+            lib = request.library
+            dance = lib.dances[lib.dance_index(previous.dance, previous.mirrored)]
+            first, last = (int(round(t * lib.fps)) for t in (previous.source_start, previous.source_end))
+            session.history.append(session.embed_clip(dance.motion.frames(first, max(last, first + 2))))
+        return session.one_word(start, end)
 
-    def _fill(self, vocab, lib, g0, g1, beats, song_beat, seconds, ratios, allowed, predict, history,
-              lma_history, energy_history, energy, typical) -> list[Placement]:
+
+class Session:
+    """One generation's state: the library's words and models, the song's tempo and energy, and
+    the words danced so far (the transformer's context and the LMA history)."""
+
+    def __init__(self, method: TwoLevel, request: Request) -> None:
+        lib, song = request.library, request.song
+        self.lib, self.params = lib, method.params
+        self.models, self.vocab = method.prepared(lib)
+        vocab = self.vocab
+        self.beats = song.grid.beats
+        self.song_beat = 60.0 / song.grid.tempo
+        seconds = (vocab.stop - vocab.start) / lib.fps
+        self.ratios, _ = length_ratios(vocab, seconds, self.song_beat)
+        self.allowed = np.ones(len(vocab), bool)
+        if request.allowed is not None:
+            dance_ok = np.zeros(len(lib.dances), bool)
+            dance_ok[[s.dance for s, ok in zip(lib.segments, request.allowed) if ok]] = True
+            self.allowed = dance_ok[vocab.dance]
+        self.features = song.features
+        self.typical = float(np.median(seconds))
+        self.rng = np.random.default_rng(self.params["seed"])
+        start = vocab.means[self.rng.integers(len(vocab.means))]
+        self.history = [vocab.embedding[int(np.argmin(((vocab.embedding - start) ** 2).sum(axis=1)))]]
+        self.lma_history: list[np.ndarray] = []
+        self.energy_history: list[float] = []
+        # what this generation did, for the benchmark: seconds per component, the words placed
+        self.timings = {"choreographer": 0.0, "matcher": 0.0, "synchroniser": 0.0, "words": 0}
+        self.chosen: list[int] = []
+
+    def energy(self, a: float, b: float) -> float:
+        """The song's mean RMS (2048-sample windows) over [a, b)."""
+        inside = (self.features.frame_times >= a) & (self.features.frame_times < b)
+        return float(self.features.rms[inside].mean()) if inside.any() else 0.0
+
+    def predict(self) -> np.ndarray:
+        import torch
+        if self.params["ablate"] == "transformer":
+            return self.vocab.embedding[self.rng.integers(len(self.vocab))]
+        n = self.models["transformer"].context
+        context = np.stack(self.history[-n:])
+        context = np.concatenate([np.repeat(context[:1], n - len(context), 0), context])
+        with torch.no_grad():
+            return self.models["transformer"](torch.as_tensor(context[None], dtype=torch.float32))[0].numpy()
+
+    def choose(self, t: float) -> int:
+        """The next word for the dance at song time ``t`` (choreographer, then matcher)."""
+        t0 = time.perf_counter()
+        predicted = self.predict()
+        t1 = time.perf_counter()
+        expected = None if self.params["ablate"] == "lma" else expected_lma(
+            np.array(self.lma_history), np.array(self.energy_history), self.energy(t, t + self.typical))
+        w = match(self.vocab, predicted, self.ratios, expected, self.allowed)
+        self.timings["choreographer"] += t1 - t0
+        self.timings["matcher"] += time.perf_counter() - t1
+        if w < 0:
+            raise MethodError(f"two-level: no library word within 70-125 % of the length the song's tempo "
+                              f"({60 / self.song_beat:.1f} bpm) prefers")
+        return w
+
+    def source_span(self, w: int) -> tuple[float, float, float | None]:
+        """Source seconds of word w: start, end and emphasis (None for a connection, or when the
+        synchroniser is left out)."""
+        v, fps = self.vocab, self.lib.fps
+        e = v.emphasis[w] / fps if v.emphasis[w] >= 0 and self.params["ablate"] != "synchroniser" else None
+        return v.start[w] / fps, v.stop[w] / fps, e
+
+    def danced(self, w: int, word: TimedWord) -> None:
+        self.timings["words"] += 1
+        self.chosen.append(int(w))
+        self.history.append(self.vocab.embedding[w])
+        self.lma_history.append(self.vocab.lma[w])
+        self.energy_history.append(self.energy(word.start, word.end))
+
+    def fill(self, g0: float, g1: float) -> list[Placement]:
         """Words from song time g0 to g1, emphases on beats, meeting g1 on time."""
-        fps = lib.fps
         placed: list[TimedWord] = []
         floor = g0 - 1e-9  # the next emphasis goes on a beat after this time
         drops = 0
         while True:
             t = placed[-1].end if placed else g0
-            expected = expected_lma(np.array(lma_history), np.array(energy_history), energy(t, t + typical))
-            w = match(vocab, predict(), ratios, expected, allowed)
-            if w < 0:
-                raise MethodError(f"two-level: no library word within 70-125 % of the length the song's tempo "
-                                  f"({60 / song_beat:.1f} bpm) prefers")
-            stretch = 1.0 / ratios[w]
-            a, b = vocab.start[w] / fps, vocab.stop[w] / fps
-            e = vocab.emphasis[w] / fps if vocab.emphasis[w] >= 0 else None
+            w = self.choose(t)
+            a, b, e = self.source_span(w)
             if e is None:
-                word = timed_word(w, a, b, None, stretch, None, start=t)
+                word = timed_word(w, a, b, None, 1.0 / self.ratios[w], None, start=t)
             else:
-                later = beats[beats > floor + 1e-6]
+                later = self.beats[self.beats > floor + 1e-6]
                 if not len(later) or later[0] >= g1:
                     break
-                word = timed_word(w, a, b, e, stretch, float(later[0]))
-            if word.end > g1 + 1e-6 and word.emphasis is not None and word.emphasis >= g1:
-                break
-            if placed and not join(placed[-1], word):
+                word = timed_word(w, a, b, e, 1.0 / self.ratios[w], float(later[0]))
+            t0 = time.perf_counter()
+            kept = not placed or join(placed[-1], word)
+            self.timings["synchroniser"] += time.perf_counter() - t0
+            if not kept:
                 floor = word.emphasis  # this beat is lost; the next word aims at the one after
                 drops += 1
                 if drops > 8:
@@ -153,22 +194,35 @@ class TwoLevel(Method):
             if not placed:
                 (word.trim_start if word.start < g0 else word.move_start)(g0)
             placed.append(word)
+            self.danced(w, word)
             floor = word.emphasis if word.emphasis is not None else floor
-            history.append(vocab.embedding[w])
-            lma_history.append(vocab.lma[w])
-            energy_history.append(energy(word.start, word.end))
             if word.end >= g1 - 1e-6:
                 break
-        if not placed:  # a gap shorter than any word: the nearest word, played to fit it
-            w = match(vocab, predict(), ratios, None, allowed)
-            a, b = vocab.start[w] / fps, vocab.stop[w] / fps
-            placed.append(TimedWord(int(w), [g0, g1], [a, b], None))
+        if not placed:  # a gap shorter than any word: one word, played to fit it
+            placed.append(self.fitted(self.choose(g0), g0, g1))
         last = placed[-1]
         (last.trim_end if last.end > g1 else last.move_end)(g1)
-        return [self._placement(lib, vocab, word) for word in placed]
+        return [self.placement(word) for word in placed]
 
-    def _placement(self, lib, vocab, word: TimedWord) -> Placement:
-        dance = lib.dances[vocab.dance[word.word]]
+    def fitted(self, w: int, start: float, end: float) -> TimedWord:
+        """Word w played over exactly [start, end), its emphasis (if any) on the beat inside the
+        span nearest to where the word's own timing puts it."""
+        a, b, e = self.source_span(w)
+        inside = self.beats[(self.beats > start + 1e-3) & (self.beats < end - 1e-3)]
+        if e is None or not len(inside):
+            return TimedWord(int(w), [start, end], [a, b], None)
+        natural = start + (e - a) / (b - a) * (end - start)
+        beat = float(inside[np.argmin(np.abs(inside - natural))])
+        return TimedWord(int(w), [start, beat, end], [a, e, b], beat)
+
+    def one_word(self, start: float, end: float) -> Placement:
+        w = self.choose(start)
+        word = self.fitted(w, start, end)
+        self.danced(w, word)
+        return self.placement(word)
+
+    def placement(self, word: TimedWord) -> Placement:
+        dance = self.lib.dances[self.vocab.dance[word.word]]
         duration = word.end - word.start
         blend_in, blend_out = word.blend_in, word.blend_out
         if blend_in + blend_out > 0.9 * duration:  # the two windows must fit the word
@@ -177,3 +231,16 @@ class TwoLevel(Method):
         return Placement(word.start, word.end, dance.name, dance.mirrored, word.source[0], word.source[-1],
                          {"kind": "beats", "target": [float(x) for x in word.target],
                           "source": [float(x) for x in word.source]}, blend_in, blend_out)
+
+    def embed_clip(self, clip) -> np.ndarray:
+        """The embedding of a motion danced as one word (a pin or the previous placement, as context)."""
+        import torch
+        from ...motion.kinematics import joint_positions
+        found = emphases(joint_positions(clip), clip.fps)
+        word = Word(0, clip.n_frames, int(found[0]) if len(found) else None)
+        tensor = word_tensor(pose_vectors(clip, self.lib.roles), word)
+        with torch.no_grad():
+            return self.models["autoencoder"].embed(torch.as_tensor(tensor[None], dtype=torch.float32))[0].numpy()
+
+    def embed_segment(self, m: int) -> np.ndarray:
+        return self.embed_clip(self.lib.clip(m))
