@@ -70,6 +70,7 @@ class Placement:
     segment: str | None = None
     pinned: bool = False
     cost: dict = field(default_factory=dict)
+    join: str = "inertialise"  # how it joins the placement before: see core.stitch
 
     @property
     def duration(self) -> float:
@@ -81,12 +82,17 @@ class Placement:
         return self.duration / (self.source_end - self.source_start)
 
     def source_times(self, times: np.ndarray) -> np.ndarray:
-        """Source seconds [n] of the dance at song seconds ``times`` [n] (inside the span)."""
+        """Source seconds [n] of the dance at song seconds ``times`` [n]; outside the span the
+        first or last stretch of the warp goes on (the motion before or after it, played alike)."""
         times = np.asarray(times, float)
-        if self.warp.get("kind") == "beats":
-            return np.interp(times, self.warp["target"], self.warp["source"])
-        u = (times - self.start) / self.duration
-        return self.source_start + u * (self.source_end - self.source_start)
+        if self.warp.get("kind") != "beats":
+            u = (times - self.start) / self.duration
+            return self.source_start + u * (self.source_end - self.source_start)
+        t, s = np.asarray(self.warp["target"], float), np.asarray(self.warp["source"], float)
+        inside = np.interp(times, t, s)
+        before = s[0] + (times - t[0]) * (s[1] - s[0]) / (t[1] - t[0])
+        after = s[-1] + (times - t[-1]) * (s[-1] - s[-2]) / (t[-1] - t[-2])
+        return np.where(times < t[0], before, np.where(times > t[-1], after, inside))
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -105,7 +111,8 @@ class Placement:
                     blend_in=_number(d, "blend_in", where, 0.0), blend_out=_number(d, "blend_out", where, 0.0),
                     segment=None if d.get("segment") is None else str(d["segment"]),
                     pinned=bool(d.get("pinned", False)),
-                    cost={str(k): float(v) for k, v in (d.get("cost") or {}).items()})
+                    cost={str(k): float(v) for k, v in (d.get("cost") or {}).items()},
+                    join=str(d.get("join", "inertialise")))
         except KeyError as exc:
             raise PlanError(f"{where}: field {exc} is missing") from None
         except (TypeError, ValueError) as exc:
@@ -124,6 +131,8 @@ class Placement:
         if self.blend_in < 0 or self.blend_out < 0 or self.blend_in + self.blend_out > self.duration + TIME_TOLERANCE:
             raise PlanError(f"{where}: blend_in {self.blend_in} and blend_out {self.blend_out} "
                             f"do not fit its {self.duration:.3f} s")
+        if self.join not in ("inertialise", "slerp"):
+            raise PlanError(f"{where}: join {self.join!r} is not 'inertialise' or 'slerp'")
         kind = self.warp.get("kind")
         if kind == "beats":
             target, source = self.warp.get("target"), self.warp.get("source")

@@ -16,6 +16,10 @@ continuous across the seam. A window before a seam is the same correction run
 backwards in time. Blending moves the legs, so inside the windows the root is
 then corrected to keep a planted foot where it stands (no sliding) and the
 lowest foot point at the height it had before blending (no floating or sinking).
+A placement whose ``join`` is ``"slerp"`` is instead cross-faded into from the one before:
+over the earlier placement's ``blend_out`` before the seam and its own ``blend_in`` after
+it, the earlier motion continued past its end and this one begun early are blended, joint
+rotations by SLERP and the root linearly (the two-level synchroniser's overlaps).
 Join policy ``"cut"`` concatenates without correction. Last, planted feet are
 held where they landed by leg IK (``core.motion.feet``).
 Before the first placement the dancer holds its first pose, after the last its last.
@@ -81,15 +85,12 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     yaw_start, yaw_end = _piece_headings(lib, list(pieces.values()))
     pos = np.zeros(3)
     yaw = 0.0
+    transforms = {}  # q -> (turn, the piece's first root position, where it is placed)
     for (q, piece), yaw0, (end_a, end_b) in zip(pieces.items(), yaw_start, yaw_end):
         n = piece.n_frames
-        root = piece.translations[:, 0]
         turn = yaw - yaw0
-        ground = (root - root[0]) * [1.0, 0.0, 1.0]
-        placed = np.einsum("ij,tj->ti", yaw_matrices(np.array([turn]))[0], ground) + pos
-        placed[:, 1] = root[:, 1]
-        rot = piece.rotations.copy()
-        rot[:, 0] = (_yaw_quats(np.full(n, turn)) * Rotation.from_quat(rot[:, 0])).as_quat()
+        transforms[q] = (turn, piece.translations[0, 0].copy(), pos)
+        rot, placed = _placed(piece, *transforms[q])
         rotations[first[q]:last[q]] = rot
         translations[first[q]:last[q]] = piece.translations
         translations[first[q]:last[q], 0] = placed
@@ -105,7 +106,9 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     dance = Motion(lib.skeleton, fps, rotations, translations)
     contacts = foot_contacts(joint_positions(dance), lib.roles, fps, lib.skeleton.scale()) if feet else None
     if join != "cut":
-        dance = _inertialise(dance, placements, seams, fps, lib)
+        slerp = np.array([p.join == "slerp" for p in placements[1:]], bool)
+        _cross_fade(dance, lib, placements, first, last, transforms, np.flatnonzero(slerp) + 1, fps)
+        dance = _inertialise(dance, placements, seams, fps, lib, skip=slerp)
     if feet:
         # a pinned span keeps its own joint rotations, except in the join windows at its edges
         editable = np.ones(n_frames, bool)
@@ -127,11 +130,55 @@ def _piece_headings(lib: Library, pieces: list[Motion]) -> tuple[np.ndarray, np.
     return yaw[:, 0], yaw[:, 1:]
 
 
+def _placed(piece: Motion, turn: float, origin: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A piece's rotations [n, J, 4] and root positions [n, 3] turned by ``turn`` about the
+    vertical and moved so that ``origin`` (a root position of its dance) lands on ``pos`` on the
+    ground; heights stay as recorded."""
+    root = piece.translations[:, 0]
+    ground = (root - origin) * [1.0, 0.0, 1.0]
+    placed = np.einsum("ij,tj->ti", yaw_matrices(np.array([turn]))[0], ground) + pos
+    placed[:, 1] = root[:, 1]
+    rot = piece.rotations.copy()
+    rot[:, 0] = (_yaw_quats(np.full(len(rot), turn)) * Rotation.from_quat(rot[:, 0])).as_quat()
+    return rot, placed
+
+
+def _cross_fade(dance: Motion, lib: Library, placements: Sequence[Placement], first: np.ndarray, last: np.ndarray,
+                transforms: dict, joins: np.ndarray, fps: float) -> None:
+    """SLERP seams, in place: over the earlier placement's ``blend_out`` before the seam and the
+    later one's ``blend_in`` after it, the earlier motion continued past its end (its warp's
+    last stretch goes on) is cross-faded into the later one begun early, joint rotations by
+    SLERP and the root position linearly, the later weight rising from 0 to 1."""
+    for q in joins:
+        a, b = placements[q - 1], placements[q]
+        if q - 1 not in transforms or q not in transforms:
+            continue
+        s = first[q]
+        lo, hi = max(s - int(round(a.blend_out * fps)), first[q - 1]), min(s + int(round(b.blend_in * fps)), last[q])
+        if hi - lo < 2:
+            continue
+        frames = np.arange(lo, hi)
+        sides = []
+        for p, r in ((a, q - 1), (b, q)):
+            d = lib.dances[lib.dance_index(p.dance, p.mirrored)].motion
+            times = np.clip(p.source_times(frames / fps), 0.0, d.duration)
+            sides.append(_placed(resample(d, times), *transforms[r]))
+        (rot_a, root_a), (rot_b, root_b) = sides
+        w = (frames - lo + 0.5) / (hi - lo)
+        J = rot_a.shape[1]
+        ra, rb = Rotation.from_quat(rot_a.reshape(-1, 4)), Rotation.from_quat(rot_b.reshape(-1, 4))
+        step = (ra.inv() * rb).as_rotvec() * np.repeat(w, J)[:, None]
+        dance.rotations[frames] = (ra * Rotation.from_rotvec(step)).as_quat().reshape(-1, J, 4)
+        dance.translations[frames, 0] = (1 - w)[:, None] * root_a + w[:, None] * root_b
+
+
 def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarray, fps: float,
-                 lib: Library) -> Motion:
+                 lib: Library, skip: np.ndarray | None = None) -> Motion:
+    """Cubic corrections at every seam but those ``skip`` [P - 1] marks (cross-faded already)."""
     n_frames = dance.n_frames
-    after = np.array([p.blend_in for p in placements[1:]])
-    before = np.array([p.blend_out for p in placements[:-1]])
+    keep = np.ones(len(seams), bool) if skip is None else ~skip
+    after = np.array([p.blend_in for p in placements[1:]]) * keep
+    before = np.array([p.blend_out for p in placements[:-1]]) * keep
     forward = after > 0
     backward = ~forward & (before > 0)
     dance = _join(dance, seams[forward], np.round(after[forward] * fps).astype(int), lib)

@@ -32,7 +32,7 @@ def test_json_round_trip_keeps_every_field_and_bars_for_bar_plans():
     assert Plan.from_json(data) == plan
     assert [b["segment"] for b in data["bars"]] == ["a:0", "a:1"] and data["bars"][1]["pinned"]
     assert set(data["placements"][0]) == {"start", "end", "dance", "mirrored", "source_start", "source_end", "warp",
-                                         "blend_in", "blend_out", "segment", "pinned", "cost"}
+                                         "blend_in", "blend_out", "segment", "pinned", "cost", "join"}
 
 
 def test_default_blends_correct_the_unpinned_side_of_each_seam():

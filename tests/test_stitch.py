@@ -96,3 +96,28 @@ def test_a_constant_velocity_motion_stays_constant_across_bars_seams_and_the_dan
     arm = Rotation.from_quat(motion.rotations[frames, sk.index("LeftArm")])
     turn = (arm[:-1].inv() * arm[1:]).magnitude()
     assert np.allclose(turn, np.radians(0.8) / 1.1, atol=1e-6)
+
+
+def test_a_slerp_join_cross_fades_the_earlier_motion_continued_into_the_later_begun_early(demo_library):
+    from scipy.spatial.transform import Slerp
+    from core.motion.kinematics import resample
+    from core.plan import Placement
+    lib = demo_library
+    d0, d1 = lib.dances[0], lib.dances[3]
+    a = Placement(0.0, 2.0, d0.name, False, 1.0, 3.0, blend_out=0.3)
+    b = Placement(2.0, 4.0, d1.name, False, 5.0, 7.0, blend_in=0.3, join="slerp")
+    dance, _ = assemble(lib, [a, b], feet=False)
+    fps = lib.fps
+    seam = int(np.ceil(2.0 * fps - 1e-9))  # b's first frame (the library's fps is not exactly 30)
+    frames = np.arange(seam - int(round(0.3 * fps)), seam + int(round(0.3 * fps)))
+    w = (frames - frames[0] + 0.5) / len(frames)
+    ra = resample(d0.motion, a.source_times(frames / fps)).rotations  # a continued past its end
+    rb = resample(d1.motion, b.source_times(frames / fps)).rotations  # b begun before its start
+    for j in (3, 7, 14):  # joints below the root: no heading turn applies to them
+        expected = np.array([Slerp([0, 1], Rotation.from_quat([ra[k, j], rb[k, j]]))(w[k]).as_quat()
+                             for k in range(len(frames))])
+        got = dance.rotations[frames, j]
+        assert np.minimum(np.abs(got - expected).max(axis=1), np.abs(got + expected).max(axis=1)).max() < 1e-6
+    # outside the window each placement plays as it is
+    inside_b = int(round(3.0 * fps))
+    assert np.allclose(dance.rotations[inside_b, 7], resample(d1.motion, b.source_times(np.array([3.0]))).rotations[0, 7])

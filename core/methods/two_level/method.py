@@ -230,7 +230,7 @@ class Session:
             blend_in, blend_out = blend_in * k, blend_out * k
         return Placement(word.start, word.end, dance.name, dance.mirrored, word.source[0], word.source[-1],
                          {"kind": "beats", "target": [float(x) for x in word.target],
-                          "source": [float(x) for x in word.source]}, blend_in, blend_out)
+                          "source": [float(x) for x in word.source]}, blend_in, blend_out, join=word.join)
 
     def embed_clip(self, clip) -> np.ndarray:
         """The embedding of a motion danced as one word (a pin or the previous placement, as context)."""

@@ -7,19 +7,18 @@ Its time warp has knots at its first frame, its emphasis and its end, so the emp
 lands on the beat exactly. With the previous word:
 
 - where the previous word's retraction overlaps this one's preparation, both are cut
-  at the middle of the overlap and the seam is blended over the overlap (the engine's
-  join: each side's offset and velocity difference decay along a cubic over its half);
+  at the middle of the overlap, and over the overlap (at most MAX_BLEND each side) the
+  previous word's retraction is cross-faded into this one's preparation by SLERP of the
+  joint rotations (a ``"slerp"`` join of ``core.stitch``);
 - where the overlap would reach this word's emphasis, this word is dropped (the next
   beat gets another);
 - where they do not meet, the previous word's retraction is slowed to reach this one's
-  start, and the seam is blended.
-
-The paper blends overlaps by SLERP of the two words' joint rotations; here the overlap
-goes through the engine's seam correction instead, which every method's joins share.
+  start, and its continuation is cross-faded into this word over up to MAX_BLEND (the
+  paper SLERPs from the previous word's last frame to this one's first instead).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,7 +36,7 @@ class TimedWord:
     emphasis: float | None  # song time of the emphasis
     blend_in: float = 0.0
     blend_out: float = 0.0
-    cost: dict = field(default_factory=dict)
+    join: str = "inertialise"  # "slerp" once joined to the word before: a cross-fade (core.stitch)
 
     @property
     def start(self) -> float:
@@ -96,7 +95,8 @@ def join(previous: TimedWord, current: TimedWord) -> bool:
     else:
         gap = current.start - previous.end
         previous.move_end(current.start)
-        current.blend_in = min(max(gap, 1e-3), MAX_BLEND)
+        current.blend_in = min(max(gap, 1.0 / 30), MAX_BLEND)
+    current.join = "slerp"
     return True
 
 
