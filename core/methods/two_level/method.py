@@ -38,6 +38,8 @@ class TwoLevel(Method):
         Parameter("epochs", 50, "training epochs of the transformer (the paper: 50)", low=1),
         Parameter("autoencoder_epochs", 200, "training epochs of the segment autoencoder", low=1),
         Parameter("seed", 0, "first word and clustering: the same seed gives the same dance", low=0),
+        Parameter("join", "slerp", "how words join: 'slerp' cross-fades overlaps as the paper does, 'inertialise' "
+                  "uses the engine's cubic seam correction (smoother seams)", choices=("slerp", "inertialise")),
         Parameter("ablate", "none", "leave one component out, for the ablation study: the transformer (a random "
                   "next word), the LMA matching (nearest embedding), or the synchroniser (no beats)",
                   choices=("none", "transformer", "lma", "synchroniser")),
@@ -230,7 +232,8 @@ class Session:
             blend_in, blend_out = blend_in * k, blend_out * k
         return Placement(word.start, word.end, dance.name, dance.mirrored, word.source[0], word.source[-1],
                          {"kind": "beats", "target": [float(x) for x in word.target],
-                          "source": [float(x) for x in word.source]}, blend_in, blend_out, join=word.join)
+                          "source": [float(x) for x in word.source]}, blend_in, blend_out,
+                         join=word.join if self.params["join"] == "slerp" else "inertialise")
 
     def embed_clip(self, clip) -> np.ndarray:
         """The embedding of a motion danced as one word (a pin or the previous placement, as context)."""
