@@ -56,6 +56,9 @@ class Pin:
     segment: str
 
 
+JOINS = ("inertialise", "slerp", "slerp-hold")  # how a placement joins the one before (core.stitch)
+
+
 @dataclass(frozen=True)
 class Placement:
     start: float
@@ -131,8 +134,8 @@ class Placement:
         if self.blend_in < 0 or self.blend_out < 0 or self.blend_in + self.blend_out > self.duration + TIME_TOLERANCE:
             raise PlanError(f"{where}: blend_in {self.blend_in} and blend_out {self.blend_out} "
                             f"do not fit its {self.duration:.3f} s")
-        if self.join not in ("inertialise", "slerp"):
-            raise PlanError(f"{where}: join {self.join!r} is not 'inertialise' or 'slerp'")
+        if self.join not in JOINS:
+            raise PlanError(f"{where}: join {self.join!r} is not one of {', '.join(JOINS)}")
         kind = self.warp.get("kind")
         if kind == "beats":
             target, source = self.warp.get("target"), self.warp.get("source")

@@ -19,7 +19,9 @@ lowest foot point at the height it had before blending (no floating or sinking).
 A placement whose ``join`` is ``"slerp"`` is instead cross-faded into from the one before:
 over the earlier placement's ``blend_out`` before the seam and its own ``blend_in`` after
 it, the earlier motion continued past its end and this one begun early are blended, joint
-rotations by SLERP and the root linearly (the two-level synchroniser's overlaps).
+rotations by SLERP and the root linearly (the two-level synchroniser's overlaps); with
+``"slerp-hold"`` the two sides are held at their last and first frames instead (a SLERP
+from one pose to the other, for words that do not meet).
 Join policy ``"cut"`` concatenates without correction. Last, planted feet are
 held where they landed by leg IK (``core.motion.feet``).
 Before the first placement the dancer holds its first pose, after the last its last.
@@ -106,7 +108,7 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     dance = Motion(lib.skeleton, fps, rotations, translations)
     contacts = foot_contacts(joint_positions(dance), lib.roles, fps, lib.skeleton.scale()) if feet else None
     if join != "cut":
-        slerp = np.array([p.join == "slerp" for p in placements[1:]], bool)
+        slerp = np.array([p.join != "inertialise" for p in placements[1:]], bool)
         _cross_fade(dance, lib, placements, first, last, transforms, np.flatnonzero(slerp) + 1, fps)
         dance = _inertialise(dance, placements, seams, fps, lib, skip=slerp)
     if feet:
@@ -147,8 +149,9 @@ def _cross_fade(dance: Motion, lib: Library, placements: Sequence[Placement], fi
                 transforms: dict, joins: np.ndarray, fps: float) -> None:
     """SLERP seams, in place: over the earlier placement's ``blend_out`` before the seam and the
     later one's ``blend_in`` after it, the earlier motion continued past its end (its warp's
-    last stretch goes on) is cross-faded into the later one begun early, joint rotations by
-    SLERP and the root position linearly, the later weight rising from 0 to 1."""
+    last stretch goes on; held at its last frame for "slerp-hold") is cross-faded into the
+    later one begun early (held at its first frame), joint rotations by SLERP and the root
+    position linearly, the later weight rising from 0 to 1."""
     for q in joins:
         a, b = placements[q - 1], placements[q]
         if q - 1 not in transforms or q not in transforms:
@@ -161,7 +164,10 @@ def _cross_fade(dance: Motion, lib: Library, placements: Sequence[Placement], fi
         sides = []
         for p, r in ((a, q - 1), (b, q)):
             d = lib.dances[lib.dance_index(p.dance, p.mirrored)].motion
-            times = np.clip(p.source_times(frames / fps), 0.0, d.duration)
+            times = p.source_times(frames / fps)
+            if b.join == "slerp-hold":  # each side held at its own end frame outside its span
+                times = np.clip(times, p.source_start, p.source_end)
+            times = np.clip(times, 0.0, d.duration)
             sides.append(_placed(resample(d, times), *transforms[r]))
         (rot_a, root_a), (rot_b, root_b) = sides
         w = (frames - lo + 0.5) / (hi - lo)

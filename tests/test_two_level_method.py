@@ -99,3 +99,23 @@ def test_without_pytorch_the_method_is_listed_as_unavailable_with_the_reason(mon
     assert "choreo-studio[transformer]" in entry["unavailable"]
     with pytest.raises(MethodError, match="unavailable"):
         make_method("two-level")
+
+
+def test_the_synchroniser_cuts_an_overlap_in_its_middle_and_cross_fades_it():
+    from core.methods.two_level.synchroniser import join, timed_word
+    a = timed_word(0, 10.0, 11.0, 10.5, 1.0, beat=2.0)  # 1.5-2.5 s, emphasis at 2.0
+    b = timed_word(1, 20.0, 21.0, 20.4, 1.0, beat=2.8)  # 2.4-3.4 s: overlaps a by 0.1 s
+    assert join(a, b)
+    assert a.end == b.start == pytest.approx(2.45) and b.join == "slerp"
+    assert a.blend_out == pytest.approx(0.05) and b.blend_in == pytest.approx(0.05)
+    assert a.target[1] == 2.0 and b.target[1] == 2.8  # both emphases stay on their beats
+    assert b.source_at(2.45) == pytest.approx(20.05)
+
+
+def test_the_synchroniser_drops_a_word_whose_emphasis_the_overlap_reaches_and_holds_across_a_gap():
+    from core.methods.two_level.synchroniser import HOLD, join, timed_word
+    a = timed_word(0, 10.0, 11.0, 10.2, 1.0, beat=2.0)  # 1.8-2.8 s
+    assert not join(a, timed_word(1, 20.0, 21.0, 20.9, 1.0, beat=2.5))  # its emphasis at 2.5 < a's end
+    c = timed_word(2, 30.0, 31.0, 30.1, 1.0, beat=3.6)  # 3.5-4.5 s: 0.7 s after a ends
+    assert join(a, c) and c.join == "slerp-hold" and a.end == c.start == pytest.approx(3.5)
+    assert a.source[-2:] == pytest.approx([11.0, 11.0 + HOLD]) and a.blend_out == pytest.approx(0.7)

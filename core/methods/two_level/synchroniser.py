@@ -12,9 +12,8 @@ lands on the beat exactly. With the previous word:
   joint rotations (a ``"slerp"`` join of ``core.stitch``);
 - where the overlap would reach this word's emphasis, this word is dropped (the next
   beat gets another);
-- where they do not meet, the previous word's retraction is slowed to reach this one's
-  start, and its continuation is cross-faded into this word over up to MAX_BLEND (the
-  paper SLERPs from the previous word's last frame to this one's first instead).
+- where they do not meet, the gap is a SLERP from the previous word's last frame to this
+  one's first (a ``"slerp-hold"`` join).
 """
 from __future__ import annotations
 
@@ -22,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_BLEND = 0.3  # s: a seam's correction window at most
+MAX_BLEND = 0.3  # s: an overlap's cross-fade on each side of the cut at most
+HOLD = 1e-4  # s of source a held last frame advances over a gap (warp knots must increase)
 
 
 @dataclass
@@ -36,7 +36,7 @@ class TimedWord:
     emphasis: float | None  # song time of the emphasis
     blend_in: float = 0.0
     blend_out: float = 0.0
-    join: str = "inertialise"  # "slerp" once joined to the word before: a cross-fade (core.stitch)
+    join: str = "inertialise"  # "slerp" or "slerp-hold" once joined to the word before (core.stitch)
 
     @property
     def start(self) -> float:
@@ -92,11 +92,13 @@ def join(previous: TimedWord, current: TimedWord) -> bool:
         previous.trim_end(cut)
         current.trim_start(cut)
         previous.blend_out, current.blend_in = min(half_before, MAX_BLEND), min(half_after, MAX_BLEND)
-    else:
+        current.join = "slerp"
+    elif current.start > previous.end + 1e-6:  # a gap: hold the last frame, SLERP to the next first
         gap = current.start - previous.end
-        previous.move_end(current.start)
-        current.blend_in = min(max(gap, 1.0 / 30), MAX_BLEND)
-    current.join = "slerp"
+        previous.target.append(current.start)
+        previous.source.append(previous.source[-1] + HOLD)
+        previous.blend_out = gap
+        current.join = "slerp-hold"
     return True
 
 
