@@ -482,7 +482,8 @@ def test_choosing_the_two_level_method_trains_it_with_a_progress_dialog_then_gen
     combo.setFocus()
     while combo.currentData() != "two-level":
         qtbot.keyClick(combo, Qt.Key_Down)
-    qtbot.waitUntil(lambda: w.findChild(QProgressDialog, "method-preparation") is not None, timeout=10000)
+    # the methods passed on the way generate first, one after the other
+    qtbot.waitUntil(lambda: w.findChild(QProgressDialog, "method-preparation") is not None, timeout=120000)
     dialog = w.findChild(QProgressDialog, "method-preparation")
     qtbot.waitUntil(lambda: "epoch" in dialog.labelText(), timeout=60000)
     qtbot.waitUntil(lambda: not w.busy and w.project.plan is not None and w.project.plan.method == "two-level",
