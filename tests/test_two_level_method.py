@@ -57,12 +57,13 @@ def two_level_plans(demo_song_path, demo_library):
 def test_every_kept_emphasis_lands_on_a_beat_within_one_frame(two_level_plans):
     project, free, _ = two_level_plans
     beats, fps = project.song.grid.beats, project.library.fps
-    words = [p for p in free.placements if len(p.warp.get("target", [])) == 3]
+    words = [p for p in free.placements if "emphasis" in p.warp]
     assert len(words) > 0.5 * len(free.placements)
     for p in words:
-        at = p.warp["target"][1]
+        at = p.warp["emphasis"]
         assert np.abs(beats - at).min() <= 1.0 / fps
-        assert p.source_times(np.array([at]))[0] == pytest.approx(p.warp["source"][1])
+        assert at in p.warp["target"]  # a knot: the source emphasis frame plays exactly then
+        assert p.start < at < p.end
 
 
 def test_pins_are_danced_as_they_are_and_the_words_before_meet_them_on_time(two_level_plans):

@@ -230,9 +230,11 @@ class Session:
         if blend_in + blend_out > 0.9 * duration:  # the two windows must fit the word
             k = 0.9 * duration / (blend_in + blend_out)
             blend_in, blend_out = blend_in * k, blend_out * k
+        warp = {"kind": "beats", "target": [float(x) for x in word.target], "source": [float(x) for x in word.source]}
+        if word.emphasis is not None:
+            warp["emphasis"] = float(word.emphasis)  # the song time its emphasis falls on (a beat)
         return Placement(word.start, word.end, dance.name, dance.mirrored, word.source[0], word.source[-1],
-                         {"kind": "beats", "target": [float(x) for x in word.target],
-                          "source": [float(x) for x in word.source]}, blend_in, blend_out,
+                         warp, blend_in, blend_out,
                          join=word.join if self.params["join"] == "slerp" else "inertialise")
 
     def embed_clip(self, clip) -> np.ndarray:

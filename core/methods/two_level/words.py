@@ -27,7 +27,7 @@ from scipy.ndimage import gaussian_filter1d
 
 SMOOTH_SECONDS = 0.05
 CONTEXT_SECONDS = 0.4
-STOP_RATIO = 0.5
+STOP_RATIO = 0.75  # real captures rarely halve their speed at a hit: 0.5 found one emphasis in 16 beats on Perfume
 MIN_GAP_SECONDS = 0.25
 
 
