@@ -33,7 +33,7 @@ from ...motion.kinematics import joint_positions
 from .pose import pose_vectors, word_tensor
 from .words import dance_words, emphases
 
-MODEL_VERSION = b"two-level-1"
+MODEL_VERSION = b"two-level-2"  # 2: emphases at 0.75 of the nearby peak speed
 AUTOENCODER_EPOCHS = 200
 log = logging.getLogger("choreo")
 Progress = Callable[[float, str], None]
