@@ -24,6 +24,7 @@ from .library import Library
 DEFAULT_COUNT = 6
 MIN_COUNT, MAX_COUNT = 4, 8
 DEFAULT_RHO = 0.5
+LAZY_BLOCK = 512  # segments scored exactly at a time while looking for a pick
 
 
 def tau(round_index: int) -> float:
@@ -65,19 +66,40 @@ def search_round(lib: Library, rel: np.ndarray, shown: list[int], liked: list[in
     t = tau(round_index)
     open_ = np.ones(M, bool) if allowed is None else allowed.copy()
     open_[list(shown)] = False
-    min_d = np.ones(M) if not shown else (1.0 - lib.similarity(np.asarray(shown))).min(axis=0)
-    like_sim = np.zeros(M) if not liked else lib.similarity(np.asarray(liked)).max(axis=0)
+    # one pass over the library for the shown and the liked segments (likes are usually shown too)
+    rows = np.unique(np.asarray(list(shown) + list(liked), int))
+    sim = lib.similarity(rows) if len(rows) else np.zeros((0, M))
+    min_d = (1.0 - sim[np.searchsorted(rows, shown)]).min(axis=0) if shown else np.ones(M)
+    like_sim = sim[np.searchsorted(rows, liked)].max(axis=0) if liked else np.zeros(M)
+    # A pick only lowers the others' min D, so each segment's score before the round's picks
+    # bounds its score after them: a pick is found by scoring blocks of segments exactly, in
+    # order of that bound, until no later block can win (a lazy greedy; the same picks, ties
+    # to the lowest index as argmax would, without a pass over all M segments per pick).
+    bound = np.where(open_, rho * rel + (1 - rho) * (t * min_d + (1 - t) * like_sim), -np.inf)
+    order = np.argsort(-bound, kind="stable")[:int(open_.sum())]
     picks, scores = [], []
     for _ in range(count):
-        if not open_.any():
+        best, best_score = -1, -np.inf
+        for start in range(0, len(order), LAZY_BLOCK):
+            if bound[order[start]] < best_score:
+                break
+            block = order[start:start + LAZY_BLOCK]
+            block = block[open_[block]]
+            if not len(block):
+                continue
+            d = min_d[block]
+            if picks:
+                d = np.minimum(d, (1.0 - lib.similarity(np.array(picks), block)).min(axis=0))
+            exact = rho * rel[block] + (1 - rho) * (t * d + (1 - t) * like_sim[block])
+            top = float(exact.max())
+            m = int(block[exact == top].min())
+            if top > best_score or top == best_score and m < best:
+                best, best_score = m, top
+        if best < 0:
             break
-        score = rho * rel + (1 - rho) * (t * min_d + (1 - t) * like_sim)
-        score[~open_] = -np.inf
-        m = int(np.argmax(score))
-        picks.append(m)
-        scores.append(float(score[m]))
-        open_[m] = False
-        min_d = np.minimum(min_d, 1.0 - lib.similarity(np.array([m]))[0])
+        picks.append(best)
+        scores.append(best_score)
+        open_[best] = False
     return SearchResult(picks, round_index, t, diversity(lib, picks), scores)
 
 
