@@ -101,8 +101,3 @@ def join(previous: TimedWord, current: TimedWord) -> bool:
         current.join = "slerp-hold"
     return True
 
-
-def emphases_on_beats(words: list[TimedWord], beats: np.ndarray) -> np.ndarray:
-    """Per kept word with an emphasis: its distance (s) to the nearest beat."""
-    times = np.array([w.emphasis for w in words if w.emphasis is not None])
-    return np.abs(times[:, None] - beats[None]).min(axis=1) if len(times) else np.zeros(0)
