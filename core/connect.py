@@ -17,7 +17,8 @@ from .motion.features import LINK_WEIGHTS
 EPS = 0.05
 
 
-def _unit(a: np.ndarray) -> np.ndarray:
+def unit_vectors(a: np.ndarray) -> np.ndarray:
+    """h(a) = a / |a| over the last axis (0 for a = 0)."""
     n = np.linalg.norm(a, axis=-1, keepdims=True)
     return np.divide(a, n, out=np.zeros_like(a), where=n > 1e-12)
 
@@ -42,8 +43,8 @@ def connect_cost_matrix(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: 
     in blocks small enough to stay in the processor's cache.
     """
     NA, NB = len(exit_dir), len(entry_dir)
-    X, E = _unit(exit_dir), _unit(entry_dir)
-    RA, RB = _unit(exit_rate), _unit(entry_rate)
+    X, E = unit_vectors(exit_dir), unit_vectors(entry_dir)
+    RA, RB = unit_vectors(exit_rate), unit_vectors(entry_rate)
     L = X.shape[1]
     pose_a = (X * LINK_WEIGHTS[None, :, None]).reshape(NA, -1)
     pose_b = E.reshape(NB, -1)
@@ -85,10 +86,15 @@ def connect_cost_pairs(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: n
                        entry_rate: np.ndarray) -> np.ndarray:
     """C_connect [n] of n pairs: from pose i (arrays [n, L, 3] at its last frame) to pose i of the
     entry arrays (at its first frame), by the definition term by term."""
-    x, e = _unit(exit_dir), _unit(entry_dir)
+    return connect_cost_units(unit_vectors(exit_dir), unit_vectors(exit_rate), unit_vectors(entry_dir), unit_vectors(entry_rate))
+
+
+def connect_cost_units(x: np.ndarray, ra: np.ndarray, e: np.ndarray, rb: np.ndarray) -> np.ndarray:
+    """``connect_cost_pairs`` of directions already of unit length (or 0), h(v) of each argument:
+    a library normalises its join features once and gathers pairs from them."""
     gap = e - x
-    n2 = (gap * gap).sum(-1, keepdims=True)
+    n2 = np.einsum("nlk,nlk->nl", gap, gap)[..., None]
     d = np.where(n2 > STILL, gap / np.sqrt(np.maximum(n2, STILL)), 0.0)
-    s_pose = (x * e).sum(-1)
-    s_move = np.maximum((d * _unit(exit_rate)).sum(-1), 0) * np.maximum((d * _unit(entry_rate)).sum(-1), 0)
+    s_pose = np.einsum("nlk,nlk->nl", x, e)
+    s_move = np.maximum(np.einsum("nlk,nlk->nl", d, ra), 0) * np.maximum(np.einsum("nlk,nlk->nl", d, rb), 0)
     return 1.0 / np.maximum((s_pose + s_move) @ LINK_WEIGHTS, EPS) ** 2

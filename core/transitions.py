@@ -20,8 +20,8 @@ cheapest out of A. The least cost over unlisted joins is therefore at least
 min_A cost(A) + beta max(floor_in(B), floor_out(A)), which sorting A by
 floor_out turns into one prefix and one suffix minimum per layer. Where the
 listed minimum does not beat that bound, the same is done with the deep lists,
-then with the exact rows of the layer's cheapest segments, and last with B's
-exact column, so every step is exact.
+and last the exact join is computed for every pair (A, B) whose bound is not
+above B's best so far, so every step is exact.
 """
 from __future__ import annotations
 
@@ -35,13 +35,12 @@ import numpy as np
 
 from . import cache
 from .errors import Cancelled
-from .connect import connect_cost_matrix, connect_cost_pairs
+from .connect import connect_cost_matrix, connect_cost_units, unit_vectors
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
-COLUMN_CACHE_BYTES = 128 << 20  # exact columns (and rows) kept, per cache
-CHEAPEST = 32  # the segments of a layer whose exact rows are used when many steps are open
+PAIR_CHUNK = 1 << 22  # candidate joins tested at a time by the last stage of a layer step
 log = logging.getLogger("choreo")
 
 
@@ -58,11 +57,15 @@ class FeatureCosts:
 
     def __init__(self, f) -> None:
         self.f = f
+        self._units = None
 
     def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """C_connect [n] of the index pairs (a[i], b[i])."""
-        f = self.f
-        return connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b]).astype(np.float32)
+        if self._units is None:  # the join directions normalised once, for every later pair
+            self._units = [unit_vectors(x) for x in (self.f.exit_dir, self.f.exit_rate, self.f.entry_dir,
+                                                      self.f.entry_rate)]
+        x, ra, e, rb = self._units
+        return connect_cost_units(x[a], ra[a], e[b], rb[b]).astype(np.float32)
 
     def block(self, rows: np.ndarray | slice, cols: np.ndarray | slice) -> np.ndarray:
         """C_connect [len(rows), len(cols)] from segments ``rows`` into segments ``cols``."""
@@ -129,16 +132,28 @@ class TransitionGraph:
 
     def in_edges(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joins listed at ``depth`` grouped by the segment they enter: src [E], starts [M + 1]
-        (B's joins are src[starts[B]:starts[B + 1]], sorted by A) and C_connect [E]. Made once."""
+        (B's joins are src[starts[B]:starts[B + 1]]: its own list, then the A listing B that
+        B's list lacks) and C_connect [E]. Made once."""
         cached = self._in_edges.get(depth)
         if cached is None:
             M = self.n_segments
-            src = np.concatenate([self.pred[:, :depth].ravel(), np.repeat(np.arange(M, dtype=np.int32), depth)])
-            dst = np.concatenate([np.repeat(np.arange(M, dtype=np.int32), depth), self.succ[:, :depth].ravel()])
-            cost = np.concatenate([self.pred_cost[:, :depth].ravel(), self.succ_cost[:, :depth].ravel()])
-            _, first = np.unique(dst.astype(np.int64) * M + src, return_index=True)  # sorted by B, then A
-            starts = np.searchsorted(dst[first], np.arange(M + 1))
-            cached = self._in_edges[depth] = (src[first], starts, cost[first])
+            src = np.repeat(np.arange(M, dtype=np.int32), depth)
+            dst, cost = self.succ[:, :depth].ravel(), self.succ_cost[:, :depth].ravel()
+            # a join cheaper than B's depth-th predecessor is in B's own list already
+            extra = cost >= self.pred_cost[dst, depth - 1]
+            src, dst, cost = src[extra], dst[extra], cost[extra]
+            order = np.argsort(dst, kind="stable")
+            src, dst, cost = src[order], dst[order], cost[order]
+            starts = np.zeros(M + 1, np.int64)
+            np.cumsum(depth + np.bincount(dst, minlength=M), out=starts[1:])
+            own = (starts[:-1, None] + np.arange(depth)).ravel()
+            rank = np.arange(len(dst)) - np.searchsorted(dst, dst)  # place within B's extra joins
+            at = starts[dst] + depth + rank
+            all_src = np.empty(starts[-1], np.int32)
+            all_cost = np.empty(starts[-1], np.float32)
+            all_src[own], all_cost[own] = self.pred[:, :depth].ravel(), self.pred_cost[:, :depth].ravel()
+            all_src[at], all_cost[at] = src, cost
+            cached = self._in_edges[depth] = (all_src, starts, all_cost)
         return cached
 
     def row(self, a: int) -> np.ndarray:
@@ -276,10 +291,10 @@ class ListedJoins:
         self.weight = (beta * cost).astype(np.float32)
         self.complete = depth >= M - 1
         floor_in = (beta * graph.pred_cost[:, depth - 1]).astype(np.float32)
-        floor_out = (beta * graph.succ_cost[:, depth - 1]).astype(np.float32)
+        self.floor_out = (beta * graph.succ_cost[:, depth - 1]).astype(np.float32)
         self.floor_in = np.full(M, np.inf, np.float32) if self.complete else floor_in
-        self.by_floor_out = np.argsort(floor_out, kind="stable")
-        self.floor_out_sorted = floor_out[self.by_floor_out]
+        self.by_floor_out = np.argsort(self.floor_out, kind="stable")
+        self.floor_out_sorted = self.floor_out[self.by_floor_out]
         # A with floor_out(A) <= floor_in(B) are bounded by floor_in(B), the others by their own floor
         self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
         self._buffer = np.empty(len(self.src), np.float32)
@@ -305,12 +320,17 @@ class ListedJoins:
         above = np.where(split < len(low), high[np.minimum(split, len(low) - 1)], np.inf)
         return np.minimum(below, above)
 
+    def joins_into(self, cost: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """B's listed in-edges as A, B and cost[A] + w(A, b)."""
+        edges = slice(self.starts[b], self.starts[b + 1])
+        src = self.src[edges]
+        return src, np.full(len(src), b), cost[src] + self.weight[edges]
+
     def reaching(self, cost: np.ndarray, b: int, best: float) -> int | None:
         """A listed A with cost[A] + w(A, b) <= ``best``, or None."""
-        edges = slice(self.starts[b], self.starts[b + 1])
-        vals = cost[self.src[edges]] + self.weight[edges]
+        src, _, vals = self.joins_into(cost, b)
         i = int(np.argmin(vals))
-        return int(self.src[edges][i]) if vals[i] <= best else None
+        return int(src[i]) if vals[i] <= best else None
 
 
 @dataclass
@@ -318,20 +338,23 @@ class LayerRelaxer:
     """One exact step of the layered dynamic programme over a transition graph, for one beta.
 
     ``relax(cost)`` returns best [M] = min_A cost[A] + w(A, B), with w = beta
-    C_connect in float32 (inf on A = B), exactly as the dense programme finds it;
+    C_connect in float32 (inf on A = B), as the dense programme finds it;
     ``predecessor`` the minimising A of one B. A step runs in stages, each only
     for the segments the one before left unproved: the graph's first k joins of
     every segment and the bound over the rest; the deep lists and their bound;
-    when many are still open, the exact rows of the CHEAPEST cheapest segments of
-    the layer (the bound then covers the others only); the exact column. ``deep`` and ``fallbacks`` count the (layer, B) steps that
-    needed the second and the third stage; ``layers`` and ``fallback_layers`` the
-    steps and those with any exact column.
+    last the exact joins of the pairs that bound does not exclude,
+    cost[A] + max(floor_in(B), floor_out(A)) <= best(B) (typically tens of the
+    M possible predecessors; every A where nothing is proved). ``deep`` and
+    ``fallbacks`` count the (layer, B) steps that needed the second and the third
+    stage, ``exact_pairs`` the joins the third evaluated; ``layers`` and
+    ``fallback_layers`` the steps and those with any third stage.
     """
 
     graph: TransitionGraph
     beta: float
     deep: int = 0
     fallbacks: int = 0
+    exact_pairs: int = 0
     layers: int = 0
     fallback_layers: int = 0
 
@@ -339,9 +362,6 @@ class LayerRelaxer:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
         self.second = ListedJoins(g, g.pred.shape[1], self.beta)
-        self.columns = ColumnCache(g, self.beta)
-        self.rows = ColumnCache(g, self.beta, rows=True)
-        self.cheapest = 0
 
     @property
     def n_edges(self) -> int:
@@ -364,73 +384,42 @@ class LayerRelaxer:
         best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_))
         if self.second.complete:
             return best
-        rest = cost
-        unproved = best[open_] > self.second.bound(cost, open_)
-        if unproved.sum() > CHEAPEST:
-            # a few very cheap segments (e.g. those that join a pin well) leave many steps open:
-            # their exact rows settle every join out of them, and the bound covers only the others
-            cheap = np.argpartition(cost, CHEAPEST)[:CHEAPEST]
-            self.cheapest += 1
-            open_ = open_[unproved]
-            best[open_] = np.minimum(best[open_], (cost[cheap, None] + self.rows.get(cheap)[:, open_]).min(axis=0))
-            rest = cost.copy()
-            rest[cheap] = np.inf
-            unproved = best[open_] > self.second.bound(rest, open_)
-        open_ = open_[unproved]
+        open_ = open_[best[open_] > self.second.bound(cost, open_)]
         if len(open_):
             self.fallbacks += len(open_)
             self.fallback_layers += 1
-            self._exact(cost, open_, best)
+            for a, b, value in self._unexcluded(cost, open_, best[open_]):
+                np.minimum.at(best, b, value)
         return best
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
         """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first
-        listed joins when they reach it, else its deep ones, else its exact column."""
-        for joins in (self.first, self.second):
-            a = joins.reaching(cost, b, best)
-            if a is not None:
-                return a
-        return int(np.argmin(cost + self.columns.get(np.array([b]))[0]))  # rows reach it, or the column
+        listed joins when they reach it, else the least over its deep ones and the joins their
+        bound does not exclude."""
+        cost = np.asarray(cost, np.float32)
+        a = self.first.reaching(cost, b, best)
+        if a is not None or self.first.complete:
+            return a
+        listed = self.second.joins_into(cost, b)
+        # a hair above best: the bound's floors and the exact joins round differently in float32
+        found = [listed] + list(self._unexcluded(cost, np.array([b]), np.array([best * (1 + 1e-6) + 1e-30])))
+        sources = np.concatenate([f[0] for f in found])
+        values = np.concatenate([f[2] for f in found])
+        return int(sources[np.argmin(values)])
 
-    def _exact(self, cost: np.ndarray, targets: np.ndarray, best: np.ndarray) -> None:
-        """best at ``targets`` over every A, from their exact columns."""
-        step = max(1, min(256, self.columns.capacity // 2))  # bounded temporaries
-        for c0 in range(0, len(targets), step):
-            chunk = targets[c0:c0 + step]
-            best[chunk] = (cost[None, :] + self.columns.get(chunk)).min(axis=1)
-
-
-class ColumnCache:
-    """Exact columns w(., B) = beta C_connect(., B) (float32 [M], inf at B), or with ``rows`` the
-    rows w(A, .), kept in a store of bounded size (oldest out first): the segments a layer step
-    needs them for tend to recur layer after layer and solve after solve."""
-
-    def __init__(self, graph: TransitionGraph, beta: float, max_bytes: int = COLUMN_CACHE_BYTES,
-                 rows: bool = False) -> None:
-        M = graph.n_segments
-        self.graph, self.beta, self.rows = graph, beta, rows
-        self.capacity = int(max(2, min(M, max_bytes // (4 * M))))
-        self.store = np.empty((self.capacity, M), np.float32)  # pages are touched only as slots fill
-        self.slot_of = np.full(M, -1, np.int64)
-        self.owner = np.full(self.capacity, -1, np.int64)
-        self.hand = 0
-        self.computed = 0
-
-    def get(self, cols: np.ndarray) -> np.ndarray:
-        """[len(cols), M] the columns of ``cols`` (at most ``capacity`` of them)."""
-        cols = np.asarray(cols, np.int64)
-        missing = np.unique(cols[self.slot_of[cols] < 0])
-        if len(missing):
-            slots = (self.hand + np.arange(len(missing))) % self.capacity
-            self.hand = int((self.hand + len(missing)) % self.capacity)
-            evicted = self.owner[slots]
-            self.slot_of[evicted[evicted >= 0]] = -1
-            costs = self.graph.costs
-            block = costs.block(missing, slice(None)) if self.rows else costs.block(slice(None), missing).T
-            block = (self.beta * block).astype(np.float32)
-            block[np.arange(len(missing)), missing] = np.inf
-            self.store[slots] = block
-            self.owner[slots] = missing
-            self.slot_of[missing] = slots
-            self.computed += len(missing)
-        return self.store[self.slot_of[cols]]
+    def _unexcluded(self, cost: np.ndarray, targets: np.ndarray, limit: np.ndarray):
+        """The joins (A, B) into ``targets`` that the deep bound does not put above ``limit``
+        [len(targets)]: cost[A] + max(floor_in(B), floor_out(A)) <= limit(B). Yields index
+        arrays A, B and cost[A] + w(A, B) (exact), at most PAIR_CHUNK candidates at a time."""
+        s = self.second
+        sources = np.flatnonzero(cost + np.maximum(s.floor_out, s.floor_in[targets].min()) <= limit.max())
+        chunk = max(1, PAIR_CHUNK // max(len(sources), 1))
+        for c0 in range(0, len(targets), chunk):
+            t = targets[c0:c0 + chunk]
+            ok = cost[sources] + np.maximum(s.floor_in[t, None], s.floor_out[sources]) <= limit[c0:c0 + chunk, None]
+            ti, ai = np.nonzero(ok)
+            a, b = sources[ai], t[ti]
+            w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
+            w[a == b] = np.inf
+            self.exact_pairs += len(a)
+            yield a, b, cost[a] + w

@@ -50,36 +50,37 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
         cost[rng.random(250) < 0.2] = np.inf  # segments that do not fit the bar
         best = relaxer.relax(cost)
         total = cost[:, None] + W
-        assert np.array_equal(best, total.min(axis=0))
+        np.testing.assert_allclose(best, total.min(axis=0), rtol=1e-6)
         for b in rng.choice(250, 20, replace=False):
-            assert total[relaxer.predecessor(cost, b, best[b]), b] == best[b]  # the predecessor reaches it
+            # the predecessor reaches it
+            assert total[relaxer.predecessor(cost, b, best[b]), b] == pytest.approx(best[b], rel=1e-6)
     assert relaxer.layers == 4
 
 
-def test_the_exact_columns_complete_the_steps_no_list_proves(monkeypatch):
-    import core.transitions
-    monkeypatch.setattr(core.transitions, "CHEAPEST", 10 ** 6)  # the cheapest-rows stage never runs
+def test_the_exact_joins_complete_the_steps_no_list_proves():
+    """Short lists and widely spread costs: many steps are left open by both bounds, and the last
+    stage settles each from the few joins the deep bound cannot exclude."""
     f = random_library(250, seed=3).features
     relaxer = LayerRelaxer(build_graph(f, k=2, deep=4), beta=0.5)
     cost = (np.random.default_rng(1).random(250) * 30).astype(np.float32)
     best = relaxer.relax(cost)
-    assert relaxer.fallbacks > 50 and relaxer.columns.computed == relaxer.fallbacks
-    assert np.array_equal(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0))
-    relaxer.relax(cost)
-    assert relaxer.columns.computed == relaxer.fallbacks // 2  # the second step reuses the exact columns
+    assert relaxer.fallbacks > 50
+    assert relaxer.exact_pairs < 0.25 * 250 * relaxer.fallbacks  # the bound still excludes most joins
+    np.testing.assert_allclose(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0), rtol=1e-6)
 
 
-def test_the_cheapest_segments_rows_settle_a_layer_a_few_segments_dominate():
-    """A layer where a few segments cost far less than the rest (as after a pin): their exact rows
-    prove most steps, and the result is still the dense minimum."""
+def test_a_layer_a_few_segments_dominate_is_still_the_dense_minimum():
+    """A layer where a few segments cost far less than the rest (as after a pin): every step the
+    lists leave open is settled by the exact joins out of those few."""
     f = random_library(400, seed=5).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
     rng = np.random.default_rng(2)
     cost = (10 + rng.random(400) * 30).astype(np.float32)
-    cost[rng.choice(400, 30, replace=False)] = rng.random(30).astype(np.float32)
+    cheap = rng.choice(400, 30, replace=False)
+    cost[cheap] = rng.random(30).astype(np.float32)
     best = relaxer.relax(cost)
-    assert relaxer.cheapest == 1 and relaxer.fallbacks < 40
-    assert np.array_equal(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0))
+    assert relaxer.fallbacks > 100 and relaxer.exact_pairs < 0.15 * 400 * relaxer.fallbacks
+    np.testing.assert_allclose(best, (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0), rtol=1e-6)
 
 
 def test_a_step_asked_for_some_segments_is_exact_there_and_an_upper_bound_elsewhere():
@@ -90,7 +91,8 @@ def test_a_step_asked_for_some_segments_is_exact_there_and_an_upper_bound_elsewh
     needed = rng.random(250) < 0.3
     best = relaxer.relax(cost, needed)
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
-    assert np.array_equal(best[needed], exact[needed]) and (best >= exact).all()
+    np.testing.assert_allclose(best[needed], exact[needed], rtol=1e-6)
+    assert (best >= exact * (1 - 1e-6)).all()
     assert relaxer.fallbacks <= needed.sum()
 
 
