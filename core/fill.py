@@ -35,6 +35,7 @@ STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
 DEFAULT_STRETCH_WEIGHT = 0.2
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
+KEPT_ROWS_BYTES = 256 << 20  # dynamic-programme rows kept across solves (least recently used dropped)
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
 DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twice
 # the exact search under the repetition rule may spend about this much work, in graph edges read
@@ -103,6 +104,8 @@ class Filler:
     repeat_window: int = DEFAULT_REPEAT_WINDOW
     repeat_run: int = DEFAULT_REPEAT_RUN
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
+    _forward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (a, left) -> rows of RunTables.arrive
+    _backward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (b, right) -> rows of RunTables.leave
 
     def __post_init__(self) -> None:
         if self.graph is None:
@@ -160,16 +163,21 @@ class Filler:
         if key in self._runs:
             self._runs.move_to_end(key)
             return self._runs[key]
-        tables, _ = self._new_tables(a, b, left, right, banned).extended(self, b, b - 1)
-        cost = tables.forward(b - a - 1) + tables.leave[-1]
-        last = int(np.argmin(cost))
-        best = float(cost[last])
-        path = tables.back_from(b - 1, last, self.relaxer).tolist() if np.isfinite(best) else []
+        tables = self._new_tables(a, b, left, right, banned)
+        # from whichever end the kept rows reach further: a new pin inside a solved run leaves
+        # one half of each new run solved already
+        bar = a if len(tables.leave) >= len(tables.arrive) else b - 1
+        tables, _ = tables.extended(self, bar, bar)
+        through = tables.through(bar)
+        m = int(np.argmin(through))
+        best = float(through[m])
         if not np.isfinite(best):
             raise LibraryError(f"no admissible sequence of segments fills bars {a}-{b - 1} between their pins")
+        path = tables.path_through(self, bar, m).tolist()
         self._runs[key] = (path, best)
         while len(self._runs) > RUN_CACHE:
             self._runs.popitem(last=False)
+        self._trim_rows()
         return path, best
 
     def solve(self, pins: dict[int, int] | None = None) -> Fill:
@@ -237,7 +245,7 @@ class Filler:
                 inside = [q for q, _ in found if run[0] <= q < run[1]]
                 own = [(q, m) for q, m in pending if run[0] <= q < run[1]]
                 base = tables.get(run) or self._new_tables(*run, banned)
-                tables[run], steps = base.extended(self, min(inside), max(inside), own)
+                tables[run], steps = base.with_bans(own).extended(self, min(inside), max(inside))
                 work += steps
             children = []
             for q, m in found:
@@ -285,14 +293,24 @@ class Filler:
 
     def _new_tables(self, a: int, b: int, left: int | None, right: int | None,
                     banned: dict[int, set[int]]) -> "RunTables":
-        """Empty dynamic-programme tables of free bars a..b-1 under ``banned`` (fill them with
-        ``RunTables.extended``)."""
-        banned = {q: m for q, m in banned.items() if a <= q < b and m}
-        nodes = np.stack([self._node(q, banned) for q in range(a, b)])
-        arrive, leave = np.empty_like(nodes), np.empty_like(nodes)
-        arrive[0] = self.pin_edge("out", left) if left is not None else 0
-        leave[-1] = self.pin_edge("in", right) if right is not None else 0
-        return RunTables(a, nodes, arrive, leave, 0, len(nodes) - 1)
+        """The dynamic-programme tables of free bars a..b-1 under ``banned``, with the rows kept
+        from earlier solves (fill them further with ``RunTables.extended``). Rows from the run's
+        first bar depend only on (a, left), rows from its last only on (b, right)."""
+        def kept(store: OrderedDict, key: tuple, side: str, pin: int | None) -> list[np.ndarray]:
+            if key not in store:
+                store[key] = [self.pin_edge(side, pin) if pin is not None else np.zeros(self.node.shape[1], np.float32)]
+            store.move_to_end(key)
+            return store[key]
+        tables = RunTables(a, [self.node[q] for q in range(a, b)], kept(self._forward, (a, left), "out", left),
+                           kept(self._backward, (b, right), "in", right))
+        return tables.with_bans([(q, m) for q, ms in banned.items() if a <= q < b for m in ms])
+
+    def _trim_rows(self) -> None:
+        """Drop the least recently used kept rows beyond KEPT_ROWS_BYTES."""
+        budget = KEPT_ROWS_BYTES // (4 * self.node.shape[1])
+        stores = (self._forward, self._backward)
+        while sum(len(rows) for st in stores for rows in st.values()) > budget and any(stores):
+            max(stores, key=lambda st: sum(len(rows) for rows in st.values())).popitem(last=False)
 
     def reverse_relaxer(self) -> LayerRelaxer:
         """The layer step over the reversed graph (the backward passes of the repetition search)."""
@@ -344,80 +362,88 @@ class Filler:
 class RunTables:
     """The dynamic programme of one run of free bars, forward and backward, filled as needed.
 
-    nodes [n, M] : node cost of each segment at each bar of the run
-    arrive [n, M] : least cost of reaching segment B at bar i, before its node cost (valid up to
-        ``forward_to``)
-    leave [n, M] : least cost of the rest of the run after bar i from segment B (valid from
-        ``backward_from``)
-    Paths are recovered one bar at a time by the layer steps (``LayerRelaxer.predecessor``).
+    nodes : n rows [M], node cost of each segment at each bar of the run
+    arrive : rows [M] from the run's first bar on, arrive[i] the least cost of reaching segment
+        B at bar i, before its node cost (valid for i < len(arrive))
+    leave : rows [M] from the run's last bar back, leave[j] the least cost of the rest of the
+        run after bar n - 1 - j from segment B
+    Rows are appended, never changed, so the lists can be the filler's kept rows. Paths are
+    recovered one bar at a time by the layer steps (``LayerRelaxer.predecessor``).
     """
 
     first: int
-    nodes: np.ndarray
-    arrive: np.ndarray
-    leave: np.ndarray
-    forward_to: int
-    backward_from: int
+    nodes: list[np.ndarray]
+    arrive: list[np.ndarray]
+    leave: list[np.ndarray]
+
+    @property
+    def forward_to(self) -> int:
+        return min(len(self.arrive), len(self.nodes)) - 1
+
+    @property
+    def backward_from(self) -> int:
+        return len(self.nodes) - min(len(self.leave), len(self.nodes))
+
     def forward(self, i: int) -> np.ndarray:
         """[M] least cost of the run's bars up to and including bar i, ending in each segment."""
         return self.arrive[i] + self.nodes[i]
 
-    def extended(self, filler: "Filler", lo: int, hi: int,
-                 bans: list[tuple[int, int]] = ()) -> tuple["RunTables", int]:
-        """Tables valid for paths through bars lo..hi, with ``bans`` (bar, segment) added, and the
-        number of layer steps that took. With bans, a copy: bans at bar i change arrive only after
-        i and leave only before it, so only those stretches are recomputed; without, filled in
-        place (tables shared by branches of one parent hold the same bans)."""
-        a = self.first
-        t = self
-        if bans:
-            t = RunTables(a, self.nodes.copy(), self.arrive.copy(), self.leave.copy(),
-                          min(self.forward_to, *(q - a for q, _ in bans)),
-                          max(self.backward_from, *(q - a for q, _ in bans)))
-            for q, m in bans:
-                t.nodes[q - a, m] = np.inf
-        steps = 0
-        for i in range(t.forward_to + 1, hi - a + 1):
-            t.arrive[i] = filler.relaxer.relax(t.forward(i - 1), needed=np.isfinite(t.nodes[i]))
-            steps += 1
-        t.forward_to = max(t.forward_to, hi - a)
-        for i in range(t.backward_from - 1, lo - a - 1, -1):
-            t.leave[i] = filler.reverse_relaxer().relax(t.nodes[i + 1] + t.leave[i + 1],
-                                                        needed=np.isfinite(t.nodes[i]))
-            steps += 1
-        t.backward_from = min(t.backward_from, lo - a)
-        return t, steps
+    def leave_at(self, i: int) -> np.ndarray:
+        """[M] least cost of the run's bars after bar i, from each segment at bar i."""
+        return self.leave[len(self.nodes) - 1 - i]
 
-    def back_from(self, bar: int, segment: int, relaxer: LayerRelaxer) -> np.ndarray:
-        """[bar - first + 1] the cheapest path of the run's bars up to ``bar`` ending in ``segment``."""
-        i = bar - self.first
-        path = np.empty(i + 1, int)
-        path[i] = segment
-        for j in range(i, 0, -1):
-            path[j - 1] = relaxer.predecessor(self.forward(j - 1), path[j], self.arrive[j, path[j]])
-        return path
+    def with_bans(self, bans: list[tuple[int, int]]) -> "RunTables":
+        """Tables with (bar, segment) ``bans`` added: a ban at bar i changes arrive only after i and
+        leave only before it, so the rows kept are those up to the first ban and from the last."""
+        if not bans:
+            return self
+        nodes = list(self.nodes)
+        for q, m in bans:
+            i = q - self.first
+            nodes[i] = nodes[i].copy()
+            nodes[i][m] = np.inf
+        bars = [q - self.first for q, _ in bans]
+        return RunTables(self.first, nodes, self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)])
+
+    def extended(self, filler: "Filler", lo: int, hi: int) -> tuple["RunTables", int]:
+        """The tables filled for paths through bars lo..hi (forward through hi, backward through
+        lo), and the number of layer steps that took."""
+        a = self.first
+        steps = 0
+        for i in range(self.forward_to + 1, hi - a + 1):
+            self.arrive.append(filler.relaxer.relax(self.forward(i - 1), needed=np.isfinite(self.nodes[i])))
+            steps += 1
+        for i in range(self.backward_from - 1, lo - a - 1, -1):
+            self.leave.append(filler.reverse_relaxer().relax(self.nodes[i + 1] + self.leave_at(i + 1),
+                                                             needed=np.isfinite(self.nodes[i])))
+            steps += 1
+        return self, steps
 
     def through(self, bar: int) -> np.ndarray:
         """[M] least cost of the whole run with each segment at ``bar`` (extended through it)."""
         i = bar - self.first
-        return self.forward(i) + self.leave[i]
+        return self.forward(i) + self.leave_at(i)
+
+    def path_through(self, filler: "Filler", bar: int, segment: int) -> np.ndarray:
+        """[n] the run's cheapest path with ``segment`` at ``bar`` (the tables extended through it)."""
+        i, n = bar - self.first, len(self.nodes)
+        path = np.empty(n, int)
+        path[i] = segment
+        for j in range(i, 0, -1):
+            path[j - 1] = filler.relaxer.predecessor(self.forward(j - 1), path[j], self.arrive[j][path[j]])
+        reverse = filler.reverse_relaxer()
+        for j in range(i, n - 1):
+            path[j + 1] = reverse.predecessor(self.nodes[j + 1] + self.leave_at(j + 1), path[j],
+                                              self.leave_at(j)[path[j]])
+        return path
 
     def best_avoiding(self, filler: "Filler", bar: int, segment: int) -> np.ndarray | None:
         """The run's cheapest path that does not put ``segment`` on ``bar`` (None if there is none;
         the tables must be ``extended`` through ``bar``)."""
-        i = bar - self.first
-        through = self.forward(i) + self.leave[i]
+        through = self.through(bar)
         through[segment] = np.inf
         b = int(np.argmin(through))
-        if not np.isfinite(through[b]):
-            return None
-        n = len(self.nodes)
-        path = np.empty(n, int)
-        path[:i + 1] = self.back_from(bar, b, filler.relaxer)
-        reverse = filler.reverse_relaxer()
-        for j in range(i, n - 1):
-            path[j + 1] = reverse.predecessor(self.nodes[j + 1] + self.leave[j + 1], path[j], self.leave[j, path[j]])
-        return path
+        return self.path_through(filler, bar, b) if np.isfinite(through[b]) else None
 
 
 def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,

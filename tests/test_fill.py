@@ -94,6 +94,27 @@ def test_changing_one_pin_resolves_only_the_runs_beside_it(demo_library):
     assert {(a, b) for a, b, *_ in new} == {(4, 7), (8, 12)}
 
 
+def test_a_new_pin_inside_a_solved_run_needs_no_layer_step_and_finds_the_fresh_optimum():
+    """Rows from a run's first bar depend only on what precedes it, rows from its last only on what
+    follows: after both halves of a run are known, a pin inside it splits it into two runs, one
+    solved by the kept forward rows, the other by the kept backward rows."""
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    lib = random_library(300, seed=4)
+    graph = build_graph(lib.features, k=8, deep=16)
+    rng = np.random.default_rng(5)
+    climax, durations = rng.random(16), np.full(16, 2.0)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    f.solve({})
+    f._new_tables(0, 16, None, None, {}).extended(f, 0, 15)  # both halves of the only run
+    steps = f.relaxer.layers + f.reverse_relaxer().layers
+    plan = f.solve({6: 17})
+    assert f.relaxer.layers + f.reverse_relaxer().layers == steps
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0).solve({6: 17})
+    assert plan.total_cost == pytest.approx(fresh.total_cost, rel=1e-6)
+    assert np.array_equal(plan.segments, fresh.segments)
+
+
 def test_a_library_without_segments_near_the_tempo_is_too_small(demo_library):
     too_long = np.full(4, demo_library.features.duration.max() * STRETCH_MAX * 1.5)
     with pytest.raises(LibraryError, match="too small"):
