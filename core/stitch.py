@@ -35,15 +35,14 @@ from scipy.spatial.transform import Rotation
 
 from .errors import ChoreoError
 from .library import Library
-from .motion.feet import foot_contacts, hold_planted_feet
+from .motion.feet import foot_contacts, hold_planted_feet, standing_heights
 from .motion.features import headings, yaw_matrices
 from .motion.kinematics import joint_positions, resample
 from .motion.skeleton import Motion
 from .plan import Placement, Plan
 
 TRANSITION = 0.3
-CONTACT_HEIGHT = 0.03  # of the skeleton's scale
-CONTACT_SPEED = 0.4  # skeleton scales per second
+STANDING_FRAMES = 20_000  # library frames a library's standing foot heights are measured on
 JOINS = ("inertialise", "cut")
 
 
@@ -106,11 +105,13 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     translations[last[-1]:] = translations[last[-1] - 1]
     seams = first[1:]
     dance = Motion(lib.skeleton, fps, rotations, translations)
-    contacts = foot_contacts(joint_positions(dance), lib.roles, fps, lib.skeleton.scale()) if feet else None
+    contacts = None
+    if feet or join != "cut":
+        contacts = foot_contacts(joint_positions(dance), lib.roles, fps, lib.skeleton.scale(), library_standing(lib))
     if join != "cut":
         slerp = np.array([p.join != "inertialise" for p in placements[1:]], bool)
         _cross_fade(dance, lib, placements, first, last, transforms, np.flatnonzero(slerp) + 1, fps)
-        dance = _inertialise(dance, placements, seams, fps, lib, skip=slerp)
+        dance = _inertialise(dance, placements, seams, fps, lib, contacts, skip=slerp)
     if feet:
         # a pinned span keeps its own joint rotations, except in the join windows at its edges
         editable = np.ones(n_frames, bool)
@@ -120,6 +121,22 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
                          int(np.ceil((p.end - p.blend_out) * fps - 1e-9))] = False
         dance = hold_planted_feet(dance, contacts, lib.roles, editable)
     return dance, seams
+
+
+def library_standing(lib: Library) -> np.ndarray:
+    """[2, 2] standing heights of heel and toe of each foot over the library's dances
+    (``core.motion.feet.standing_heights`` of up to STANDING_FRAMES frames spread over them),
+    made once per library: every stretch of every dance then finds its contacts alike,
+    whatever else is in the plan."""
+    standing = getattr(lib, "_standing", None)
+    if standing is None:
+        motions = [d.motion for d in lib.dances]
+        step = max(1, int(np.ceil(sum(m.n_frames for m in motions) / STANDING_FRAMES)))
+        rot = np.concatenate([np.asarray(m.rotations[::step]) for m in motions])
+        trans = np.concatenate([np.asarray(m.translations[::step]) for m in motions])
+        standing = standing_heights(joint_positions(Motion(lib.skeleton, lib.fps, rot, trans)), lib.roles)
+        lib._standing = standing
+    return standing
 
 
 def _piece_headings(lib: Library, pieces: list[Motion]) -> tuple[np.ndarray, np.ndarray]:
@@ -179,20 +196,21 @@ def _cross_fade(dance: Motion, lib: Library, placements: Sequence[Placement], fi
 
 
 def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarray, fps: float,
-                 lib: Library, skip: np.ndarray | None = None) -> Motion:
-    """Cubic corrections at every seam but those ``skip`` [P - 1] marks (cross-faded already)."""
+                 lib: Library, contacts: np.ndarray, skip: np.ndarray | None = None) -> Motion:
+    """Cubic corrections at every seam but those ``skip`` [P - 1] marks (cross-faded already);
+    the heels in ``contacts`` [T, 2] must not slide."""
     n_frames = dance.n_frames
     keep = np.ones(len(seams), bool) if skip is None else ~skip
     after = np.array([p.blend_in for p in placements[1:]]) * keep
     before = np.array([p.blend_out for p in placements[:-1]]) * keep
     forward = after > 0
     backward = ~forward & (before > 0)
-    dance = _join(dance, seams[forward], np.round(after[forward] * fps).astype(int), lib)
+    dance = _join(dance, seams[forward], np.round(after[forward] * fps).astype(int), lib, contacts)
     if backward.any():
         # a window before the seam is the forward correction of the time-reversed dance
         reverse = lambda m: Motion(m.skeleton, m.fps, m.rotations[::-1].copy(), m.translations[::-1].copy())
         dance = reverse(_join(reverse(dance), n_frames - seams[backward],
-                              np.round(before[backward] * fps).astype(int), lib))
+                              np.round(before[backward] * fps).astype(int), lib, contacts[::-1]))
     return dance
 
 
@@ -208,8 +226,9 @@ def _seam_windows(seams: np.ndarray, h: np.ndarray, n_frames: int) -> tuple[np.n
     return frames[ok], seam_of[ok], h00[ok], h10[ok]
 
 
-def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library) -> Motion:
-    """Inertialise the frames after each seam over h[s] frames (see the module docstring)."""
+def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted: np.ndarray) -> Motion:
+    """Inertialise the frames after each seam over h[s] frames (see the module docstring); a heel
+    ``planted`` [T, 2] must not slide."""
     T, J = dance.n_frames, dance.skeleton.n_joints
     keep = (seams >= 2) & (seams < T - 1) & (h >= 1)
     seams, h = seams[keep], h[keep]
@@ -217,7 +236,6 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library) -> Moti
         return dance
     order = np.argsort(seams)
     seams, h = seams[order], h[order]
-    scale = dance.skeleton.scale()
     before_pos = joint_positions(dance)
     q = lambda f: Rotation.from_quat(dance.rotations[f].reshape(-1, 4))
     # the offset that makes B start where A, continued at its last velocity, would be,
@@ -250,11 +268,7 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library) -> Moti
     # keep the lowest foot point where it was before blending
     lift = before_pos[:, feet, 1].min(axis=1) - after_pos[:, feet, 1].min(axis=1)
     translations[in_window, 0, 1] += lift[in_window]
-    # a planted foot (low and slow before blending) must not slide: cancel its drift via the root
-    foot_before = before_pos[:, feet[:2]]
-    speed = np.linalg.norm(np.gradient(foot_before * [1, 0, 1], axis=0), axis=-1) * dance.fps / scale
-    height = foot_before[..., 1] / scale
-    planted = (height < CONTACT_HEIGHT + height.min(axis=0)) & (speed < CONTACT_SPEED)  # [T, 2]
+    # a planted foot must not slide: cancel its drift via the root
     drift = np.diff(after_pos[:, feet[:2]] - before_pos[:, feet[:2]], axis=0, prepend=0) * [1, 0, 1]  # [T, 2, 3]
     lowest = np.argmin(after_pos[:, feet[:2], 1], axis=1)
     stance = planted[np.arange(T), lowest] & in_window

@@ -121,3 +121,16 @@ def test_a_slerp_join_cross_fades_the_earlier_motion_continued_into_the_later_be
     # outside the window each placement plays as it is
     inside_b = int(round(3.0 * fps))
     assert np.allclose(dance.rotations[inside_b, 7], resample(d1.motion, b.source_times(np.array([3.0]))).rotations[0, 7])
+
+
+def test_the_standing_foot_heights_are_the_librarys_own(demo_library, monkeypatch):
+    """Contacts are measured from heights of the library, not of the dance being stitched, so a
+    stretch of a dance finds the same contacts whatever else the plan holds."""
+    import core.stitch
+    from core.library import load_library
+    from core.motion.feet import standing_heights
+    from resources.demo import demo_library_path
+    monkeypatch.setattr(core.stitch, "STANDING_FRAMES", 10 ** 9)  # every frame counts
+    lib = load_library(demo_library_path())  # its own, uncached, standing heights
+    every = np.concatenate([joint_positions(d.motion) for d in lib.dances])
+    assert np.allclose(core.stitch.library_standing(lib), standing_heights(every, lib.roles))

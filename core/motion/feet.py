@@ -42,12 +42,21 @@ def hysteresis(start: np.ndarray, stay: np.ndarray) -> np.ndarray:
     return np.where(last >= 0, np.take_along_axis(start, np.maximum(last, 0), axis=0), False)
 
 
-def foot_contacts(positions: np.ndarray, roles: dict[str, int], fps: float, scale: float) -> np.ndarray:
-    """[T, 2] bool contacts of the left and right foot from joint positions [T, J, 3]."""
+def standing_heights(positions: np.ndarray, roles: dict[str, int]) -> np.ndarray:
+    """[2, 2] standing height of the heel (row 0) and toe (row 1) of the left and right foot: the
+    5th percentile of their heights over the frames of ``positions`` [T, J, 3]."""
+    joints = [[roles["left_foot"], roles["right_foot"]], [roles["left_toe"], roles["right_toe"]]]
+    return np.percentile(positions[:, joints, 1], 5, axis=0)
+
+
+def foot_contacts(positions: np.ndarray, roles: dict[str, int], fps: float, scale: float,
+                  standing: np.ndarray | None = None) -> np.ndarray:
+    """[T, 2] bool contacts of the left and right foot from joint positions [T, J, 3], heights
+    measured from the ``standing`` heights (``standing_heights``; of these frames when not given)."""
     heel = positions[:, [roles["left_foot"], roles["right_foot"]]]
     toe = positions[:, [roles["left_toe"], roles["right_toe"]]]
-    standing = lambda y: y - np.percentile(y, 5, axis=0)
-    low = np.minimum(standing(heel[..., 1]), standing(toe[..., 1])) / scale
+    standing = standing_heights(positions, roles) if standing is None else standing
+    low = np.minimum(heel[..., 1] - standing[0], toe[..., 1] - standing[1]) / scale
     speed = np.linalg.norm(np.gradient(heel[..., [0, 2]], axis=0), axis=-1) * fps / scale
     return hysteresis((low < CONTACT_ON) & (speed < SPEED_ON), (low < CONTACT_OFF) & (speed < SPEED_OFF))
 
