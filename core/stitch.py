@@ -236,7 +236,6 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
         return dance
     order = np.argsort(seams)
     seams, h = seams[order], h[order]
-    before_pos = joint_positions(dance)
     q = lambda f: Rotation.from_quat(dance.rotations[f].reshape(-1, 4))
     # the offset that makes B start where A, continued at its last velocity, would be,
     # and the velocity difference; both decay to zero along a cubic Hermite curve
@@ -259,19 +258,21 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
     root_x0 = 2 * root[seams - 1] - root[seams - 2] - root[seams]
     root_v0 = (root[seams - 1] - root[seams - 2]) - (root[seams + 1] - root[seams])
     translations[frames, 0] += h00[:, None] * root_x0[seam_of] + (hs * h10)[:, None] * root_v0[seam_of]
-    blended = Motion(dance.skeleton, dance.fps, rotations, translations)
 
     feet = [lib.roles[k] for k in ("left_foot", "right_foot", "left_toe", "right_toe")]
-    after_pos = joint_positions(blended)
-    in_window = np.zeros(T, bool)
-    in_window[frames] = True
+    # only the window frames changed: the feet are measured there alone
+    window = np.unique(frames)
+    before_pos = joint_positions(Motion(dance.skeleton, dance.fps, dance.rotations[window], dance.translations[window]))
+    after_pos = joint_positions(Motion(dance.skeleton, dance.fps, rotations[window], translations[window]))
     # keep the lowest foot point where it was before blending
-    lift = before_pos[:, feet, 1].min(axis=1) - after_pos[:, feet, 1].min(axis=1)
-    translations[in_window, 0, 1] += lift[in_window]
+    translations[window, 0, 1] += before_pos[:, feet, 1].min(axis=1) - after_pos[:, feet, 1].min(axis=1)
     # a planted foot must not slide: cancel its drift via the root
-    drift = np.diff(after_pos[:, feet[:2]] - before_pos[:, feet[:2]], axis=0, prepend=0) * [1, 0, 1]  # [T, 2, 3]
+    moved = (after_pos[:, feet[:2]] - before_pos[:, feet[:2]]) * [1, 0, 1]  # [W, 2, 3], 0 outside the windows
+    follows = np.r_[False, np.diff(window) == 1]
+    drift = moved - np.where(follows[:, None, None], np.roll(moved, 1, axis=0), 0.0)
     lowest = np.argmin(after_pos[:, feet[:2], 1], axis=1)
-    stance = planted[np.arange(T), lowest] & in_window
-    fix = np.where(stance[:, None], -drift[np.arange(T), lowest], 0.0)
+    rows = np.arange(len(window))
+    fix = np.zeros((T, 3))
+    fix[window] = np.where(planted[window, lowest][:, None], -drift[rows, lowest], 0.0)
     translations[:, 0] += np.cumsum(fix, axis=0)
     return Motion(dance.skeleton, dance.fps, rotations, translations)

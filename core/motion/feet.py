@@ -20,9 +20,8 @@ from __future__ import annotations
 import logging
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from .kinematics import global_transforms
+from .kinematics import forward_kinematics, quat_multiply, quat_rotate
 from .skeleton import Motion
 
 CONTACT_ON, CONTACT_OFF = 0.03, 0.05
@@ -73,14 +72,20 @@ def _chains(motion: Motion, roles: dict[str, int]) -> list[tuple[int, int, int]]
     return chains
 
 
-def _swing(a: np.ndarray, b: np.ndarray) -> Rotation:
-    """The smallest rotations [n] turning directions a [n, 3] onto b [n, 3]."""
+def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotations turning directions a [n, 3] onto b [n, 3], as quaternions [n, 4]."""
     a = a / np.linalg.norm(a, axis=1, keepdims=True)
     b = b / np.linalg.norm(b, axis=1, keepdims=True)
     axis = np.cross(a, b)
     s = np.linalg.norm(axis, axis=1, keepdims=True)
-    angle = np.arctan2(s[:, 0], (a * b).sum(1))
-    return Rotation.from_rotvec(np.where(s > 1e-12, axis / np.maximum(s, 1e-12), 0.0) * angle[:, None])
+    half = 0.5 * np.arctan2(s[:, 0], (a * b).sum(1))
+    unit = np.where(s > 1e-12, axis / np.maximum(s, 1e-12), 0.0)
+    return np.concatenate([unit * np.sin(half)[:, None], np.cos(half)[:, None]], axis=1)
+
+
+def _inverse(q: np.ndarray) -> np.ndarray:
+    """Inverses of unit quaternions [..., 4] (x, y, z, w)."""
+    return q * [-1.0, -1.0, -1.0, 1.0]
 
 
 def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int],
@@ -91,10 +96,9 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
     if chains is None:
         log.warning("the legs are not hip-knee-ankle chains; feet are left as they are")
         return motion
-    T, J = motion.n_frames, motion.skeleton.n_joints
+    T = motion.n_frames
     rotations = motion.rotations.copy()
-    glob, pos = global_transforms(motion)
-    glob_q = glob.as_quat().reshape(T, J, 4)
+    glob_q, pos = forward_kinematics(motion)
     frames = np.arange(T)
     for side, (hip, knee, ankle) in enumerate(chains):
         on = contacts[:, side]
@@ -135,20 +139,18 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2 * l1 * d), -1, 1)
         K2 = H + l1[:, None] * (cos_a[:, None] * u + np.sqrt(1 - cos_a ** 2)[:, None] * bend)
         A2 = H + d[:, None] * u
-        hip_g = Rotation.from_quat(glob_q[sel, hip])
-        knee_g = Rotation.from_quat(glob_q[sel, knee])
         swing1 = _swing(K - H, K2 - H)
-        hip_new = swing1 * hip_g
-        swing2 = _swing(swing1.apply(A - K), A2 - K2)
-        knee_new = swing2 * swing1 * knee_g
+        hip_new = quat_multiply(swing1, glob_q[sel, hip])
+        swing2 = _swing(quat_rotate(swing1, A - K), A2 - K2)
+        knee_new = quat_multiply(quat_multiply(swing2, swing1), glob_q[sel, knee])
         parent = motion.skeleton.parents[hip]
-        parent_g = Rotation.from_quat(glob_q[sel, parent]) if parent >= 0 else Rotation.identity(len(sel))
-        rotations[sel, hip] = (parent_g.inv() * hip_new).as_quat()
-        rotations[sel, knee] = (hip_new.inv() * knee_new).as_quat()
+        parent_g = glob_q[sel, parent] if parent >= 0 else np.broadcast_to([0.0, 0.0, 0.0, 1.0], (len(sel), 4))
+        rotations[sel, hip] = quat_multiply(_inverse(parent_g), hip_new)
+        rotations[sel, knee] = quat_multiply(_inverse(hip_new), knee_new)
         # the planted foot keeps the orientation of that frame too (blended like the position)
         own, held = glob_q[sel, ankle], glob_q[anchor[sel], ankle]
         held = held * np.where((own * held).sum(1, keepdims=True) < 0, -1.0, 1.0)
         foot = (1 - w[sel, None]) * own + w[sel, None] * held
         foot /= np.linalg.norm(foot, axis=1, keepdims=True)
-        rotations[sel, ankle] = (knee_new.inv() * Rotation.from_quat(foot)).as_quat()
+        rotations[sel, ankle] = quat_multiply(_inverse(knee_new), foot)
     return Motion(motion.skeleton, motion.fps, rotations, motion.translations)

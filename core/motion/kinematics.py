@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -11,46 +12,68 @@ from .skeleton import Motion, Skeleton
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton products a b [..., 4] of quaternions (x, y, z, w), scipy's order: b applies first."""
-    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+    return np.moveaxis(_multiply(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)), 0, -1)
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vectors v [..., 3] rotated by unit quaternions q [..., 4] (x, y, z, w): v + w t + u x t, t = 2 u x v."""
-    ux, uy, uz, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    return np.moveaxis(_rotate(np.moveaxis(q, -1, 0), np.moveaxis(v, -1, 0)), 0, -1)
+
+
+def _multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``quat_multiply`` of quaternions stored component first [4, ...]."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz])
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``quat_rotate`` of quaternions [4, ...] and vectors [3, ...] stored component first."""
+    ux, uy, uz, w = q
+    vx, vy, vz = v
     tx, ty, tz = 2 * (uy * vz - uz * vy), 2 * (uz * vx - ux * vz), 2 * (ux * vy - uy * vx)
     return np.stack([vx + w * tx + uy * tz - uz * ty,
                      vy + w * ty + uz * tx - ux * tz,
-                     vz + w * tz + ux * ty - uy * tx], axis=-1)
+                     vz + w * tz + ux * ty - uy * tx])
 
 
-def _forward_kinematics(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+def forward_kinematics(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     """World quaternions [T, J, 4] and positions [T, J, 3] of every joint.
 
-    Quaternion products run in numpy over all frames of one joint at a time
-    (scipy's Rotation costs more in its per-call checks than in the arithmetic
-    for the short clips the stitcher measures)."""
+    Quaternion products run in numpy over all frames and all joints of one depth of the
+    tree at a time, on arrays stored component first so that each component is one
+    contiguous block (scipy's Rotation costs more in its per-call checks than in the
+    arithmetic for the clips the stitcher measures)."""
     T, J = motion.n_frames, motion.skeleton.n_joints
-    parents = motion.skeleton.parents
-    local = np.asarray(motion.rotations, float)
-    norm = np.linalg.norm(local, axis=-1, keepdims=True)
-    local = np.divide(local, norm, out=np.broadcast_to([0.0, 0.0, 0.0, 1.0], local.shape).copy(), where=norm > 0)
-    quats = np.empty((T, J, 4))
-    positions = np.empty((T, J, 3))
-    for j in range(J):
-        p = parents[j]
-        if p < 0:
-            quats[:, j] = local[:, j]
-            positions[:, j] = motion.translations[:, j]
+    parents = np.asarray(motion.skeleton.parents)
+    local = np.asarray(motion.rotations, float).transpose(2, 1, 0).copy()  # [4, J, T]
+    norm = np.sqrt((local * local).sum(axis=0))
+    local = np.where(norm > 0, local / np.where(norm > 0, norm, 1.0), np.array([0.0, 0.0, 0.0, 1.0])[:, None, None])
+    offsets = np.asarray(motion.translations, float).transpose(2, 1, 0)  # [3, J, T]
+    quats = np.empty((4, J, T))
+    positions = np.empty((3, J, T))
+    for joints in _depth_levels(tuple(parents)):
+        p = parents[joints]
+        if p[0] < 0:
+            quats[:, joints] = local[:, joints]
+            positions[:, joints] = offsets[:, joints]
         else:
-            quats[:, j] = quat_multiply(quats[:, p], local[:, j])
-            positions[:, j] = positions[:, p] + quat_rotate(quats[:, p], motion.translations[:, j])
-    return quats, positions
+            parent = quats[:, p]
+            quats[:, joints] = _multiply(parent, local[:, joints])
+            positions[:, joints] = positions[:, p] + _rotate(parent, offsets[:, joints])
+    return quats.transpose(2, 1, 0), positions.transpose(2, 1, 0)
+
+
+@lru_cache(maxsize=64)
+def _depth_levels(parents: tuple[int, ...]) -> list[np.ndarray]:
+    """The joints at each depth of the tree, roots first."""
+    depth = np.zeros(len(parents), int)
+    for j, p in enumerate(parents):  # every parent comes before its children
+        depth[j] = depth[p] + 1 if p >= 0 else 0
+    return [np.flatnonzero(depth == d) for d in range(depth.max() + 1)]
 
 
 def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
@@ -61,13 +84,13 @@ def global_transforms(motion: Motion) -> tuple[Rotation, np.ndarray]:
     rotations : Rotation of shape [T * J], frame-major (reshape with index t * J + j)
     positions : float array [T, J, 3], in the motion's units
     """
-    quats, positions = _forward_kinematics(motion)
+    quats, positions = forward_kinematics(motion)
     return Rotation.from_quat(quats.reshape(-1, 4)), positions
 
 
 def joint_positions(motion: Motion) -> np.ndarray:
     """World positions [T, J, 3] of every joint."""
-    return _forward_kinematics(motion)[1]
+    return forward_kinematics(motion)[1]
 
 
 def end_site_positions(motion: Motion) -> dict[int, np.ndarray]:
