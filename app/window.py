@@ -264,12 +264,13 @@ class MainWindow(QMainWindow):
             project.library
             progress(0.8, "making the dance")
             plan = project.restore_plan() or project.compute_plan()
+            dance = project.stitch_plan(plan)
             progress(0.95, "decoding the song for playback")
             from core.music.audio import load_playback
-            return song, plan, self.player.converted(*load_playback(project.song_path))
+            return song, plan, dance, self.player.converted(*load_playback(project.song_path))
 
         def done(result):
-            song, plan, (samples, rate) = result
+            song, plan, dance, (samples, rate) = result
             self.busy = False
             self.load_progress.hide()
             if project is not self.project:
@@ -278,7 +279,7 @@ class MainWindow(QMainWindow):
                 self._remember(remember)
             self.player.load(samples, rate)
             self.show_song(fit=True)
-            self.project.set_plan(plan)
+            self.project.set_plan(plan, dance)
             self.ready = True
             if self.generate_again:  # asked for while the document loaded
                 self.generate_again = False
@@ -330,15 +331,21 @@ class MainWindow(QMainWindow):
         self.update_title()
 
     def show_dance(self) -> None:
-        dance = self.project.dance()
+        dance = self.project.stitched()
         if dance is None:
             return
-        motion, seams = dance
-        self.positions = joint_positions(motion)
+        self.positions = dance.positions
         self.previewing = None
         self.viewport.clock = self.player.position
-        self.viewport.set_dance(motion.skeleton, self.positions, motion.fps)
-        self.inspector.show_quality(self.project.quality_report())
+        self.viewport.set_dance(dance.motion.skeleton, self.positions, dance.motion.fps)
+        # the picture first; the report (a second stitch and the metrics) follows from a worker
+        project = self.project
+
+        def shown(report):
+            if project is self.project and project.stitched() is dance:
+                self.inspector.show_quality(report)
+
+        self.run(lambda progress: project.dance_quality(dance), shown, self.error)
 
     def refresh_bars(self) -> None:
         if self.project._song is None:
@@ -549,7 +556,8 @@ class MainWindow(QMainWindow):
 
         def work(progress):
             method.prepare(library, progress)
-            return project.compute_plan()
+            plan = project.compute_plan()
+            return plan, project.stitch_plan(plan)
 
         def finish():
             self.busy = False
@@ -559,11 +567,12 @@ class MainWindow(QMainWindow):
                 self.generate_again = False
                 QTimer.singleShot(0, self.generate)
 
-        def done(plan):
+        def done(result):
             finish()
             if project is not self.project:
                 return
-            project.set_plan(plan)
+            plan, dance = result
+            project.set_plan(plan, dance)
             self.status(f"Generated with {plan.method}: {len(plan.placements)} placements, "
                         f"total cost {plan.total_cost:.3f}")
 

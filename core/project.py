@@ -39,6 +39,7 @@ from .library import Library, open_library, tag_mask
 from .methods import DEFAULT_METHOD, METHODS, Method, Request, make_method, method_class
 from .music.analysis import SongAnalysis, analyze_song
 from .music.grid import strongest_phase
+from .motion.skeleton import Motion
 from .plan import Pin, Placement, Plan, PlanError
 from .search import DEFAULT_COUNT, DEFAULT_RHO, MAX_COUNT, MIN_COUNT, SearchResult, search_round
 
@@ -49,6 +50,16 @@ log = logging.getLogger("choreo")
 
 class ProjectError(ChoreoError):
     pass
+
+
+@dataclass(frozen=True)
+class StitchedDance:
+    """A plan stitched on the song: the dance, its seam frames [P - 1] and joint positions [T, J, 3]."""
+
+    plan: Plan
+    motion: Motion
+    seams: np.ndarray
+    positions: np.ndarray
 
 
 @dataclass
@@ -80,7 +91,8 @@ class Project:
         self._library: Library | None = None
         self._methods: dict[str, Method] = {}
         self.plan: Plan | None = None
-        self._dance = None
+        self._dance: StitchedDance | None = None
+        self._quality: tuple[StitchedDance, dict] | None = None  # the report of that dance
 
     # -- observation ---------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -164,31 +176,59 @@ class Project:
         while the document is not edited; it only fills caches)."""
         return self.method_object().generate(self.request())
 
-    def set_plan(self, plan: Plan) -> Plan:
+    def set_plan(self, plan: Plan, dance: "StitchedDance | None" = None) -> Plan:
+        """Adopt ``plan``, with its ``stitch_plan`` result when one was made (e.g. in a worker)."""
         self.plan = plan
         self.saved_plan = None
-        self._dance = None
+        self._dance = dance if dance is not None and dance.plan is plan else None
+        self._quality = None
         self.changed("plan")
         return plan
+
+    def stitch_plan(self, plan: Plan) -> "StitchedDance":
+        """``plan`` stitched on the song, with its joint positions, without changing the document
+        (safe in a worker thread while the document is not edited)."""
+        from .motion.kinematics import joint_positions
+        from .stitch import assemble
+        motion, seams = assemble(self.library, plan, duration=self.song.features.duration)
+        return StitchedDance(plan, motion, seams, joint_positions(motion))
 
     def dance(self, fps: float | None = None):
         """(Motion, seam frames) of the current plan stitched on the song, or None without a plan."""
         if self.plan is None:
             return None
-        if self._dance is None or fps is not None:
+        if fps is not None:
             from .stitch import assemble
-            dance = assemble(self.library, self.plan, fps=fps, duration=self.song.features.duration)
-            if fps is not None:
-                return dance
-            self._dance = dance
+            return assemble(self.library, self.plan, fps=fps, duration=self.song.features.duration)
+        return self.stitched().motion, self.stitched().seams
+
+    def stitched(self) -> "StitchedDance | None":
+        """The current plan's ``stitch_plan``, made once."""
+        if self.plan is None:
+            return None
+        if self._dance is None:
+            self._dance = self.stitch_plan(self.plan)
         return self._dance
 
     def quality_report(self, fps: float | None = None) -> dict:
-        """The quality metrics of the current dance (``core.quality``), with the foot-skating baselines."""
+        """The quality metrics of the current dance (``core.quality``), with the foot-skating
+        baselines; made once per dance at the plan's own frame rate."""
+        if fps is not None:
+            return self._quality_of(*self.dance(fps))
+        dance = self.stitched()
+        if self._quality is None or self._quality[0] is not dance:
+            self._quality = (dance, self.dance_quality(dance))
+        return self._quality[1]
+
+    def dance_quality(self, dance: StitchedDance) -> dict:
+        """``quality_report`` of a ``stitch_plan`` result, without changing the document (safe in
+        a worker thread while the document is not edited)."""
+        return self._quality_of(dance.motion, dance.seams, dance.plan)
+
+    def _quality_of(self, motion: Motion, seams: np.ndarray, plan: Plan | None = None) -> dict:
         from .quality import evaluate, foot_skating_baselines
-        motion, seams = self.dance(fps)
         report = evaluate(motion, self.library.roles, self.song.grid.beats, seams)
-        report.update(foot_skating_baselines(self.library, self.plan, self.song.features.duration))
+        report.update(foot_skating_baselines(self.library, plan or self.plan, self.song.features.duration))
         return report
 
     def bar_placement(self, bar: int) -> Placement | None:
@@ -219,7 +259,7 @@ class Project:
                 self._check_plan(plan)
             except ChoreoError:
                 return None
-        self.plan, self._dance = plan, None
+        self.plan, self._dance, self._quality = plan, None, None
         return plan
 
     def _check_plan(self, plan: Plan) -> None:

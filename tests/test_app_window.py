@@ -162,9 +162,9 @@ def test_bad_song_is_reported_not_raised(window, qtbot, tmp_path):
 
 def test_video_export_from_the_studio(window, qtbot, tmp_path):
     out = tmp_path / "dance.mp4"
-    window.project.dance()  # already made; the export renders it
-    motion = window.project.dance()[0]
-    window.project._dance = (motion.frames(0, 30), window.project._dance[1])
+    import dataclasses
+    made = window.project.stitched()  # already made; the export renders it: a second of it here
+    window.project._dance = dataclasses.replace(made, motion=made.motion.frames(0, 30))
     window.export_video(str(out), size=(160, 120))
     qtbot.waitUntil(out.exists, timeout=60000)
 
@@ -490,3 +490,14 @@ def test_choosing_the_two_level_method_trains_it_with_a_progress_dialog_then_gen
                     timeout=120000)
     assert not dialog.isVisible()
     assert w.project.plan.start == pytest.approx(w.project.song.grid.bars[0, 0])
+
+
+def test_the_quality_panel_shows_the_report_of_the_dance_on_screen(window, qtbot):
+    """The viewport gets the new dance first; its quality report follows from a worker."""
+    window.inspector.quality.setText("")
+    qtbot.keyClick(window, Qt.Key_G)
+    qtbot.waitUntil(lambda: not window.busy, timeout=30000)
+    report = window.project.quality_report()
+    line = f"seam jump ratio: {report['seam_jump_ratio']:.3f}"
+    qtbot.waitUntil(lambda: line in window.inspector.quality.text(), timeout=30000)
+    assert window.positions is window.project.stitched().positions
