@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import LibraryError
 from .library import Library
-from .transitions import LayerRelaxer, TransitionGraph, library_graph
+from .transitions import WORK_PER_STEP, LayerRelaxer, TransitionGraph, library_graph
 
 STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
@@ -38,11 +38,9 @@ RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long sess
 KEPT_ROWS_BYTES = 256 << 20  # dynamic-programme rows kept across solves (least recently used dropped)
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
 DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twice
-# the exact search under the repetition rule may spend about this much work, in graph edges read
-# by layer steps, a step's fixed cost counting as STEP_OVERHEAD edges (2 to 2,000 passes over the
-# song; about 0.1 s on 2 cores at any library size, where its lower limit allows)
-REPEAT_SEARCH_WORK = 3e7
-STEP_OVERHEAD = 20_000
+# the exact search under the repetition rule may spend about this much work, in the units of
+# ``LayerRelaxer.work`` (about 0.1 s on this machine at any library size)
+REPEAT_SEARCH_WORK = 4e7
 
 
 def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
@@ -167,7 +165,7 @@ class Filler:
         # from whichever end the kept rows reach further: a new pin inside a solved run leaves
         # one half of each new run solved already
         bar = a if len(tables.leave) >= len(tables.arrive) else b - 1
-        tables, _ = tables.extended(self, bar, bar)
+        tables = tables.extended(self, bar, bar)
         through = tables.through(bar)
         m = int(np.argmin(through))
         best = float(through[m])
@@ -192,10 +190,9 @@ class Filler:
         minimum. A branch's own tables are its parent's, recomputed only between
         its ban and the bars its own branches need. The cheapest branch is expanded
         next; the first that keeps the rule is the exact optimum under it. Past the
-        budget (REPEAT_SEARCH_WORK, 2 to 2,000 passes over the song's
-        bars), the cheapest open branch is carried on greedily: each next break
-        mended by its cheapest branch; the benchmark measures the gap to brute
-        force.
+        budget (REPEAT_SEARCH_WORK of layer-step work), the cheapest open branch
+        is mended where it breaks the rule, one bar at a time (``_mend``); the
+        benchmark measures the gap to brute force.
         """
         pins = dict(pins or {})
         K = self.n_bars
@@ -226,7 +223,8 @@ class Filler:
         # bans not yet in those tables); a branch's path is recovered only when it is taken
         root = (self.cost_terms(segments, pinned)[3], 0, {}, segments, {}, ())
         seen = {key_of({})}
-        work = 0
+        relaxers = (self.relaxer, self.reverse_relaxer())
+        start = sum(r.work for r in relaxers)
 
         def segments_of(entry) -> np.ndarray:
             if isinstance(entry[3], np.ndarray):
@@ -236,17 +234,21 @@ class Filler:
             trial[run[0]:run[1]] = entry[4][run].best_avoiding(self, q, m)
             return trial
 
-        def expand(entry, segments, found) -> list[tuple]:
-            """The branches of ``entry`` that mend its first break ``found``, each costed exactly."""
-            nonlocal work
+        def expand(entry, segments, found, allowance: float) -> list[tuple] | None:
+            """The branches of ``entry`` that mend its first break ``found``, each costed exactly, or
+            None when the layer steps that takes would pass ``allowance`` of work."""
             cost, _, banned, _, inherited, pending = entry
-            tables = dict(inherited)
+            tables, spans = dict(inherited), {}
             for run in {run_of[q] for q, _ in found}:
                 inside = [q for q, _ in found if run[0] <= q < run[1]]
                 own = [(q, m) for q, m in pending if run[0] <= q < run[1]]
-                base = tables.get(run) or self._new_tables(*run, banned)
-                tables[run], steps = base.with_bans(own).extended(self, min(inside), max(inside))
-                work += steps
+                tables[run] = (tables.get(run) or self._new_tables(*run, banned)).with_bans(own)
+                spans[run] = (min(inside), max(inside))
+            steps = sum(tables[run].steps_to(*span) for run, span in spans.items())
+            if steps * (self.relaxer.n_edges + WORK_PER_STEP) > allowance:
+                return None
+            for run, span in spans.items():
+                tables[run].extended(self, *span)
             children = []
             for q, m in found:
                 child = with_ban(banned, q, m)
@@ -264,26 +266,48 @@ class Filler:
             return children
 
         heap = [root]
-        budget = int(np.clip(REPEAT_SEARCH_WORK / (self.relaxer.n_edges + STEP_OVERHEAD), 2 * K, 2000 * K))
-        while heap and work < budget:
-            entry = heapq.heappop(heap)
+        while heap:
+            entry = heap[0]
             segments = segments_of(entry)
             found = repetition_violation(segments, pinned, *rule, every_choice=True)
             if found is None:
                 return self.plan_of(segments, pinned)
-            for child in expand(entry, segments, found):
+            children = expand(entry, segments, found, REPEAT_SEARCH_WORK - (sum(r.work for r in relaxers) - start))
+            if children is None:
+                break
+            heapq.heappop(heap)
+            for child in children:
                 heapq.heappush(heap, child)
-        # out of budget: from the cheapest open branch, mend each next break by its cheapest branch
-        entry = heap[0] if heap else root
-        segments = segments_of(entry)
+        # out of budget: the cheapest open branch, each next break mended where it is
+        segments = segments_of(heap[0] if heap else root).copy()
         for _ in range(K * max(self.repeat_window, self.repeat_run, 1)):
             found = repetition_violation(segments, pinned, *rule, every_choice=True)
-            children = expand(entry, segments, found) if found is not None else []
-            if not children:
+            if found is None or not self._mend(segments, found):
                 break
-            entry = min(children)
-            segments = segments_of(entry)
         return self.plan_of(segments, pinned)
+
+    def _mend(self, segments: np.ndarray, found: list[tuple[int, int]]) -> bool:
+        """Mend one break of the repetition rule in place: of the (bar, segment) choices ``found``,
+        the bar whose cheapest other segment (node cost and exact joins to its two neighbours as
+        they are, none used within the window around it) costs least takes that segment. False
+        when no bar has one."""
+        K = self.n_bars
+        best = (np.inf, -1, -1)
+        for q, m in found:
+            cost = self.node[q].astype(float)
+            if q > 0:
+                cost = cost + self.beta * self.graph.row(int(segments[q - 1]))
+            if q < K - 1:
+                cost = cost + self.beta * self.graph.column(int(segments[q + 1]))
+            near = segments[max(0, q - self.repeat_window + 1):q + self.repeat_window]
+            cost[near] = np.inf  # m itself among them
+            b = int(np.argmin(cost))
+            if cost[b] < best[0]:
+                best = (float(cost[b]), q, b)
+        if not np.isfinite(best[0]):
+            return False
+        segments[best[1]] = best[2]
+        return True
 
     def _free_runs(self, pins: dict[int, int]) -> list[tuple[int, int, int | None, int | None]]:
         """(first bar, end bar, pinned segment before, after) of each run of free bars."""
@@ -405,19 +429,19 @@ class RunTables:
         bars = [q - self.first for q, _ in bans]
         return RunTables(self.first, nodes, self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)])
 
-    def extended(self, filler: "Filler", lo: int, hi: int) -> tuple["RunTables", int]:
-        """The tables filled for paths through bars lo..hi (forward through hi, backward through
-        lo), and the number of layer steps that took."""
+    def steps_to(self, lo: int, hi: int) -> int:
+        """The layer steps ``extended(filler, lo, hi)`` takes."""
+        return max(0, hi - self.first - self.forward_to) + max(0, self.backward_from - (lo - self.first))
+
+    def extended(self, filler: "Filler", lo: int, hi: int) -> "RunTables":
+        """The tables filled for paths through bars lo..hi (forward through hi, backward through lo)."""
         a = self.first
-        steps = 0
         for i in range(self.forward_to + 1, hi - a + 1):
             self.arrive.append(filler.relaxer.relax(self.forward(i - 1), needed=np.isfinite(self.nodes[i])))
-            steps += 1
         for i in range(self.backward_from - 1, lo - a - 1, -1):
             self.leave.append(filler.reverse_relaxer().relax(self.nodes[i + 1] + self.leave_at(i + 1),
                                                              needed=np.isfinite(self.nodes[i])))
-            steps += 1
-        return self, steps
+        return self
 
     def through(self, bar: int) -> np.ndarray:
         """[M] least cost of the whole run with each segment at ``bar`` (extended through it)."""

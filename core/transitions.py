@@ -41,6 +41,9 @@ GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor li
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 PAIR_CHUNK = 1 << 22  # candidate joins tested at a time by the last stage of a layer step
+# the work of a layer step, counted in listed joins read by its first stage (about 2.5 ns each on
+# this machine): a step's fixed cost, a join read by the second stage, an exact join of the third
+WORK_PER_STEP, WORK_PER_DEEP_JOIN, WORK_PER_PAIR = 20_000, 3, 400
 log = logging.getLogger("choreo")
 
 
@@ -61,9 +64,9 @@ class FeatureCosts:
 
     def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """C_connect [n] of the index pairs (a[i], b[i])."""
-        if self._units is None:  # the join directions normalised once, for every later pair
-            self._units = [unit_vectors(x) for x in (self.f.exit_dir, self.f.exit_rate, self.f.entry_dir,
-                                                      self.f.entry_rate)]
+        if self._units is None:  # the join directions normalised once, in memory, for every later pair
+            self._units = [unit_vectors(np.array(x, float)) for x in (self.f.exit_dir, self.f.exit_rate,
+                                                                      self.f.entry_dir, self.f.entry_rate)]
         x, ra, e, rb = self._units
         return connect_cost_units(x[a], ra[a], e[b], rb[b]).astype(np.float32)
 
@@ -347,7 +350,8 @@ class LayerRelaxer:
     M possible predecessors; every A where nothing is proved). ``deep`` and
     ``fallbacks`` count the (layer, B) steps that needed the second and the third
     stage, ``exact_pairs`` the joins the third evaluated; ``layers`` and
-    ``fallback_layers`` the steps and those with any third stage.
+    ``fallback_layers`` the steps and those with any third stage; ``work`` all of
+    it in first-stage joins read (WORK_PER_STEP and the like).
     """
 
     graph: TransitionGraph
@@ -357,6 +361,7 @@ class LayerRelaxer:
     exact_pairs: int = 0
     layers: int = 0
     fallback_layers: int = 0
+    work: float = 0.0
 
     def __post_init__(self) -> None:
         g = self.graph
@@ -374,6 +379,7 @@ class LayerRelaxer:
         cost = np.asarray(cost, np.float32)
         best = self.first.minimum(cost)
         self.layers += 1
+        self.work += WORK_PER_STEP + len(self.first.src)
         if self.first.complete:
             return best
         unproved = best > self.first.bound(cost)
@@ -381,6 +387,7 @@ class LayerRelaxer:
         if not len(open_):
             return best
         self.deep += len(open_)
+        self.work += WORK_PER_DEEP_JOIN * int((self.second.starts[open_ + 1] - self.second.starts[open_]).sum())
         best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_))
         if self.second.complete:
             return best
@@ -422,4 +429,5 @@ class LayerRelaxer:
             w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
             w[a == b] = np.inf
             self.exact_pairs += len(a)
+            self.work += WORK_PER_PAIR * len(a)
             yield a, b, cost[a] + w

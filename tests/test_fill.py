@@ -56,6 +56,19 @@ def test_the_repetition_rule_is_kept_at_the_constrained_optimum(demo_library, se
     assert plan.total_cost == pytest.approx(brute_force(f, {}), rel=1e-6)  # the best-first search is exact
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_out_of_search_budget_the_breaks_are_mended_where_they_are(demo_library, seed, monkeypatch):
+    """With no budget for the best-first search, the unconstrained optimum is mended bar by bar:
+    the rule is kept, at a cost no lower than the constrained optimum."""
+    import core.fill
+    from core.fill import repetition_violation
+    monkeypatch.setattr(core.fill, "REPEAT_SEARCH_WORK", 0)
+    f = looping_filler(demo_library, seed, window=3, run=0)
+    plan = f.solve({})
+    assert repetition_violation(plan.segments, set(), f._source_order(), 3, 0) is None
+    assert np.isfinite(plan.total_cost) and plan.total_cost >= brute_force(f, {}) * (1 - 1e-9)
+
+
 def test_repetition_rule_examples():
     from core.fill import repetition_violation
     source = np.array([[0, b] for b in range(6)] + [[1, 0], [1, 1]])  # dance 0 bars 0-5, dance 1 bars 0-1
@@ -151,7 +164,7 @@ def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban(
     rng = np.random.default_rng(12)
     f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=6, deep=12))
     path, _ = f._solve_run(0, 7, None, 3, {})
-    tables, _ = f._new_tables(0, 7, None, 3, {}).extended(f, 0, 6)
+    tables = f._new_tables(0, 7, None, 3, {}).extended(f, 0, 6)
     for q in (0, 3, 6):
         branch = tables.best_avoiding(f, q, path[q])
         again, cost = f._solve_run(0, 7, None, 3, {q: {path[q]}})
