@@ -114,6 +114,13 @@ def real_motion_library() -> Library | None:
     return Library(None, {}, libs[0].fps, [], segments, SegmentFeatures(sim_scale=libs[0].features.sim_scale, **arrays))
 
 
+def cold(filler: Filler) -> Filler:
+    """The filler without its solved runs and kept rows, as a first solve finds it."""
+    for kept in (filler._runs, filler._forward, filler._backward):
+        kept.clear()
+    return filler
+
+
 def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
     """Graph build, fills, re-fill and fall-back figures of one library."""
     M = len(lib)
@@ -124,19 +131,21 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
         rng = np.random.default_rng(K)
         climax = rng.random(K)
         free = Filler(lib, climax, np.full(K, duration), graph=graph, repeat_window=1, repeat_run=0)
-        t_free, _ = timed(lambda: (free._runs.clear(), free.solve({}))[1], repeat=2)
+        t_free, _ = timed(lambda: cold(free).solve({}), repeat=2)
         r = free.relaxer
         t_setup, filler = timed(lambda: Filler(lib, climax, np.full(K, duration), graph=graph), repeat=1)
         pins = {10: 0, K // 2: 1}
-        t_fill, plan = timed(lambda: (filler._runs.clear(), filler.solve(pins))[1], repeat=2)
+        t_fill, plan = timed(lambda: cold(filler).solve(pins), repeat=2)
         # moving the pin of bar 10 re-solves bars 0-9 and 11..K/2-1 only
-        t_refill, _ = timed(lambda: filler.solve({10: 2, K // 2: 1}), repeat=1)
+        t_refill, again = timed(lambda: filler.solve({10: 2, K // 2: 1}), repeat=1)
         row = {"library": label, "segments": M, "bars": K, "graph_build_s": round(t_graph, 3),
                "graph_edges": r.n_edges, "fill_setup_s": round(t_setup, 4),
                "fill_without_rule_s": round(t_free, 4), "fill_with_rule_s": round(t_fill, 4),
                "refill_after_one_pin_change_s": round(t_refill, 4),
-               "layers_with_fallback": round(r.fallback_layers / r.layers, 3),
-               "fallback_share_of_segments": round(r.fallbacks / r.layers / M, 4),
+               "layers_with_exact_joins": round(r.fallback_layers / r.layers, 3),
+               "exact_joins_per_open_step": round(r.exact_pairs / max(r.fallbacks, 1), 1),
+               "open_share_of_steps": round(r.fallbacks / r.layers / M, 4),
+               "bars_mended_past_the_search_budget": [plan.mended, again.mended],
                "keeps_repetition_rule": repetition_violation(plan.segments, set(pins), filler._source_order(),
                                                              filler.repeat_window, filler.repeat_run) is None,
                "peak_rss_mb": peak_rss_mb()}
@@ -164,7 +173,7 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     rng = np.random.default_rng(90)
     exact = Filler(lib, rng.random(90), np.full(90, 2.0), repeat_window=1, repeat_run=0)
     b, d, cost = explicit_dijkstra(exact)
-    t_free, free = timed(lambda: (exact._runs.clear(), exact.solve({}))[1])
+    t_free, free = timed(lambda: cold(exact).solve({}))
     out["dijkstra_check"] = {"segments": 500, "bars": 90, "dp_s": round(t_free, 4),
                              "scipy_graph_build_s": round(b, 4), "scipy_dijkstra_s": round(d, 4),
                              "dp_cost": free.total_cost, "dijkstra_cost": cost,

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import heapq
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -72,6 +72,7 @@ class Fill:
 
     choices: list[BarChoice]
     total_cost: float
+    mended: int = 0  # bars changed by ``Filler._mend`` once the search budget ran out (0: the optimum)
 
     @property
     def segments(self) -> np.ndarray:
@@ -280,11 +281,12 @@ class Filler:
                 heapq.heappush(heap, child)
         # out of budget: the cheapest open branch, each next break mended where it is
         segments = segments_of(heap[0] if heap else root).copy()
-        for _ in range(K * max(self.repeat_window, self.repeat_run, 1)):
+        mended = 0
+        for mended in range(K * max(self.repeat_window, self.repeat_run, 1)):
             found = repetition_violation(segments, pinned, *rule, every_choice=True)
             if found is None or not self._mend(segments, found):
                 break
-        return self.plan_of(segments, pinned)
+        return replace(self.plan_of(segments, pinned), mended=mended)
 
     def _mend(self, segments: np.ndarray, found: list[tuple[int, int]]) -> bool:
         """Mend one break of the repetition rule in place: of the (bar, segment) choices ``found``,

@@ -54,6 +54,7 @@ def test_the_repetition_rule_is_kept_at_the_constrained_optimum(demo_library, se
     plan = f.solve({})
     assert repetition_violation(plan.segments, set(), source, 3, 0) is None
     assert plan.total_cost == pytest.approx(brute_force(f, {}), rel=1e-6)  # the best-first search is exact
+    assert plan.mended == 0
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -66,7 +67,7 @@ def test_out_of_search_budget_the_breaks_are_mended_where_they_are(demo_library,
     f = looping_filler(demo_library, seed, window=3, run=0)
     plan = f.solve({})
     assert repetition_violation(plan.segments, set(), f._source_order(), 3, 0) is None
-    assert np.isfinite(plan.total_cost) and plan.total_cost >= brute_force(f, {}) * (1 - 1e-9)
+    assert plan.mended > 0 and np.isfinite(plan.total_cost) and plan.total_cost >= brute_force(f, {}) * (1 - 1e-9)
 
 
 def test_repetition_rule_examples():
