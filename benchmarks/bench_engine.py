@@ -132,19 +132,21 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
         climax = rng.random(K)
         free = Filler(lib, climax, np.full(K, duration), graph=graph, repeat_window=1, repeat_run=0)
         t_free, _ = timed(lambda: cold(free).solve({}), repeat=2)
-        r = free.relaxer
+        steps = (free.relaxer, free.reverse_relaxer())  # a run is solved from either end
+        layers, open_layers, opened, pairs = (sum(getattr(r, k) for r in steps)
+                                              for k in ("layers", "fallback_layers", "fallbacks", "exact_pairs"))
         t_setup, filler = timed(lambda: Filler(lib, climax, np.full(K, duration), graph=graph), repeat=1)
         pins = {10: 0, K // 2: 1}
         t_fill, plan = timed(lambda: cold(filler).solve(pins), repeat=2)
         # moving the pin of bar 10 re-solves bars 0-9 and 11..K/2-1 only
         t_refill, again = timed(lambda: filler.solve({10: 2, K // 2: 1}), repeat=1)
         row = {"library": label, "segments": M, "bars": K, "graph_build_s": round(t_graph, 3),
-               "graph_edges": r.n_edges, "fill_setup_s": round(t_setup, 4),
+               "graph_edges": free.relaxer.n_edges, "fill_setup_s": round(t_setup, 4),
                "fill_without_rule_s": round(t_free, 4), "fill_with_rule_s": round(t_fill, 4),
                "refill_after_one_pin_change_s": round(t_refill, 4),
-               "layers_with_exact_joins": round(r.fallback_layers / r.layers, 3),
-               "exact_joins_per_open_step": round(r.exact_pairs / max(r.fallbacks, 1), 1),
-               "open_share_of_steps": round(r.fallbacks / r.layers / M, 4),
+               "layers_with_exact_joins": round(open_layers / layers, 3),
+               "exact_joins_per_open_step": round(pairs / max(opened, 1), 1),
+               "open_share_of_steps": round(opened / layers / M, 4),
                "bars_mended_past_the_search_budget": [plan.mended, again.mended],
                "keeps_repetition_rule": repetition_violation(plan.segments, set(pins), filler._source_order(),
                                                              filler.repeat_window, filler.repeat_run) is None,
@@ -185,10 +187,10 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
         folder = demo_library_folder()
         t0 = time.perf_counter()
         build_library(folder)
-        cold = time.perf_counter() - t0
+        first = time.perf_counter() - t0
         t0 = time.perf_counter()
         build_library(folder)
-        out["demo_import_s"] = {"cold": round(cold, 3), "warm": round(time.perf_counter() - t0, 3)}
+        out["demo_import_s"] = {"cold": round(first, 3), "warm": round(time.perf_counter() - t0, 3)}
     return out
 
 

@@ -34,6 +34,7 @@ from .transitions import WORK_PER_STEP, LayerRelaxer, TransitionGraph, library_g
 STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
 DEFAULT_STRETCH_WEIGHT = 0.2
+MEND_CANDIDATES = 64  # the cheapest segments a mended bar tries, in order, for one that breaks no rule
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
 KEPT_ROWS_BYTES = 256 << 20  # dynamic-programme rows kept across solves (least recently used dropped)
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
@@ -281,18 +282,20 @@ class Filler:
                 heapq.heappush(heap, child)
         # out of budget: the cheapest open branch, each next break mended where it is
         segments = segments_of(heap[0] if heap else root).copy()
-        mended = 0
+        mended, left = 0, set()
         for mended in range(K * max(self.repeat_window, self.repeat_run, 1)):
             found = repetition_violation(segments, pinned, *rule, every_choice=True)
-            if found is None or not self._mend(segments, found):
+            if found is None or not self._mend(segments, found, rule[0], left):
                 break
         return replace(self.plan_of(segments, pinned), mended=mended)
 
-    def _mend(self, segments: np.ndarray, found: list[tuple[int, int]]) -> bool:
+    def _mend(self, segments: np.ndarray, found: list[tuple[int, int]], source: np.ndarray,
+              left: set[tuple[int, int]]) -> bool:
         """Mend one break of the repetition rule in place: of the (bar, segment) choices ``found``,
         the bar whose cheapest other segment (node cost and exact joins to its two neighbours as
-        they are, none used within the window around it) costs least takes that segment. False
-        when no bar has one."""
+        they are) breaks no rule there costs least takes that segment. ``left`` collects the
+        (bar, segment) pairs mended away, which never return, so mending ends. False when no bar
+        has such a segment."""
         K = self.n_bars
         best = (np.inf, -1, -1)
         for q, m in found:
@@ -301,13 +304,19 @@ class Filler:
                 cost = cost + self.beta * self.graph.row(int(segments[q - 1]))
             if q < K - 1:
                 cost = cost + self.beta * self.graph.column(int(segments[q + 1]))
-            near = segments[max(0, q - self.repeat_window + 1):q + self.repeat_window]
-            cost[near] = np.inf  # m itself among them
-            b = int(np.argmin(cost))
-            if cost[b] < best[0]:
-                best = (float(cost[b]), q, b)
+            cost[segments[max(0, q - self.repeat_window + 1):q + self.repeat_window]] = np.inf  # m among them
+            cost[[b for p, b in left if p == q]] = np.inf
+            for b in np.argsort(cost)[:MEND_CANDIDATES]:
+                if cost[b] >= best[0]:
+                    break
+                trial = segments.copy()
+                trial[q] = b
+                if not repeats_a_run_at(trial, q, source, self.repeat_run):
+                    best = (float(cost[b]), q, int(b))
+                    break
         if not np.isfinite(best[0]):
             return False
+        left.add((best[1], int(segments[best[1]])))
         segments[best[1]] = best[2]
         return True
 
@@ -507,6 +516,22 @@ def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndar
             if free:
                 return free if every_choice else free[0]
     return None
+
+
+def repeats_a_run_at(segments: np.ndarray, q: int, source: np.ndarray, run: int) -> bool:
+    """Whether a run of ``run`` consecutive source bars through bar q is played again elsewhere in
+    the dance (the second part of the rule of ``repetition_violation``)."""
+    if run < 2 or len(segments) < run:
+        return False
+    src = source[segments]
+    follows = (src[1:, 0] == src[:-1, 0]) & (src[1:, 1] == src[:-1, 1] + 1)
+    windows = np.lib.stride_tricks.sliding_window_view(segments, run)  # [K - run + 1, run]
+    is_run = np.lib.stride_tricks.sliding_window_view(follows, run - 1).all(axis=1)
+    starts = np.arange(len(windows))
+    for t in range(max(0, q - run + 1), min(q, len(windows) - 1) + 1):
+        if is_run[t] and ((windows == windows[t]).all(axis=1) & is_run & (np.abs(starts - t) >= run)).any():
+            return True
+    return False
 
 
 def brute_force(filler: Filler, pins: dict[int, int]) -> float:

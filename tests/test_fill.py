@@ -82,6 +82,16 @@ def test_repetition_rule_examples():
     assert repetition_violation(np.array([1, 2, 3, 6, 7, 1, 2, 4]), set(), source, 1, 3) is None
 
 
+def test_a_run_through_a_bar_played_again_elsewhere_is_found_at_that_bar():
+    from core.fill import repeats_a_run_at
+    source = np.array([[0, b] for b in range(6)] + [[1, 0], [1, 1]])
+    dance = np.array([1, 2, 3, 6, 7, 1, 2, 3])
+    assert repeats_a_run_at(dance, 0, source, 3) and repeats_a_run_at(dance, 7, source, 3)
+    assert not repeats_a_run_at(dance, 3, source, 3) and not repeats_a_run_at(dance, 4, source, 3)
+    assert not repeats_a_run_at(np.array([1, 2, 3, 6, 7, 1, 2, 4]), 7, source, 3)
+    assert not repeats_a_run_at(np.array([1, 2, 3, 2, 3]), 2, source, 3)  # 1-2-3 and 2-3 overlap, not twice
+
+
 def test_total_cost_is_the_sum_of_the_reported_terms(demo_library):
     f = small_filler(demo_library)
     plan = f.solve({})
