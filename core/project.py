@@ -42,6 +42,7 @@ from .music.grid import strongest_phase
 from .motion.skeleton import Motion
 from .plan import Pin, Placement, Plan, PlanError
 from .search import DEFAULT_COUNT, DEFAULT_RHO, MAX_COUNT, MIN_COUNT, SearchResult, search_round
+from .stitch import Stitched
 
 FORMAT = "choreo-project"
 VERSION = 2
@@ -54,12 +55,23 @@ class ProjectError(ChoreoError):
 
 @dataclass(frozen=True)
 class StitchedDance:
-    """A plan stitched on the song: the dance, its seam frames [P - 1] and joint positions [T, J, 3]."""
+    """A plan stitched on the song (``core.stitch.Stitched``: the dance, its seam frames and joint
+    positions, and what the next stitch reuses)."""
 
     plan: Plan
-    motion: Motion
-    seams: np.ndarray
-    positions: np.ndarray
+    stitched: Stitched
+
+    @property
+    def motion(self) -> Motion:
+        return self.stitched.motion
+
+    @property
+    def seams(self) -> np.ndarray:
+        return self.stitched.seams
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.stitched.positions
 
 
 @dataclass
@@ -93,6 +105,7 @@ class Project:
         self.plan: Plan | None = None
         self._dance: StitchedDance | None = None
         self._quality: tuple[StitchedDance, dict] | None = None  # the report of that dance
+        self._last_stitched: Stitched | None = None  # of any plan, for the next stitch to reuse
 
     # -- observation ---------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -182,16 +195,18 @@ class Project:
         self.saved_plan = None
         self._dance = dance if dance is not None and dance.plan is plan else None
         self._quality = None
+        if self._dance is not None:
+            self._last_stitched = self._dance.stitched
         self.changed("plan")
         return plan
 
     def stitch_plan(self, plan: Plan) -> "StitchedDance":
         """``plan`` stitched on the song, with its joint positions, without changing the document
-        (safe in a worker thread while the document is not edited)."""
-        from .motion.kinematics import joint_positions
-        from .stitch import assemble
-        motion, seams = assemble(self.library, plan, duration=self.song.features.duration)
-        return StitchedDance(plan, motion, seams, joint_positions(motion))
+        (safe in a worker thread while the document is not edited); only the bars that differ
+        from the last stitched plan are stitched again (``core.stitch.stitch``)."""
+        from .stitch import stitch
+        last = self._last_stitched
+        return StitchedDance(plan, stitch(self.library, plan, duration=self.song.features.duration, previous=last))
 
     def dance(self, fps: float | None = None):
         """(Motion, seam frames) of the current plan stitched on the song, or None without a plan."""
@@ -208,6 +223,7 @@ class Project:
             return None
         if self._dance is None:
             self._dance = self.stitch_plan(self.plan)
+            self._last_stitched = self._dance.stitched
         return self._dance
 
     def quality_report(self, fps: float | None = None) -> dict:

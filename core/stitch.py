@@ -28,6 +28,7 @@ Before the first placement the dancer holds its first pose, after the last its l
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -35,7 +36,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import ChoreoError
 from .library import Library
-from .motion.feet import foot_contacts, hold_planted_feet, standing_heights
+from .motion.feet import BLEND, contact_evidence, hold_planted_feet, hold_weights, hysteresis, standing_heights
 from .motion.features import headings, yaw_matrices
 from .motion.kinematics import joint_positions, resample
 from .motion.skeleton import Motion
@@ -67,21 +68,90 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     Returns the dance (frame f at time f / fps, lasting ``duration`` or to the
     last placement's end) and the frame index of every seam [P - 1].
     """
+    done = stitch(lib, placements, fps, duration, join, feet)
+    return done.motion, done.seams
+
+
+@dataclass(frozen=True)
+class Stitched:
+    """A stitched dance, with what a stitch of placements that differ in a few reuses.
+
+    motion, seams : as ``assemble`` returns them
+    positions : [T, J, 3] world joint positions of ``motion``
+    joined : the dance before the foot clean-up
+    evidence : [2, T, 2] bool, where a contact of each foot may start and where one may last
+        (``core.motion.feet.contact_evidence``, on the pieces as placed)
+    placements, settings : what was stitched and how (library, fps, frames, join, feet)
+    recomputed : frames this stitch computed (all of them unless it reused an earlier one)
+    """
+
+    motion: Motion
+    seams: np.ndarray
+    positions: np.ndarray
+    joined: Motion
+    evidence: np.ndarray
+    placements: tuple[Placement, ...]
+    settings: tuple
+    recomputed: int
+
+
+def stitch(lib: Library, placements: Plan | Sequence[Placement], fps: float | None = None,
+           duration: float | None = None, join: str = "inertialise", feet: bool = True,
+           previous: Stitched | None = None) -> Stitched:
+    """``assemble`` with the joint positions, reusing ``previous`` (a stitch of other placements
+    on the same song and library) where the placements are the same.
+
+    Every step of the stitch is local in time but three: each placement's heading and
+    ground position continue from the one before, a contact's latch carries its state
+    through frames that do not decide it, and a foot is held where it landed for as long as
+    its contact lasts. So the joins are made again only over the changed placements and
+    ``margin`` placements either side (a seam's windows lie within the placements beside it),
+    and spliced into the previous dance at frames outside every seam window where both
+    feet's contact states are decided; every later frame is the previous dance moved by one
+    rigid turn and shift about the vertical. The foot clean-up is made again over every
+    contact that reaches the spliced frames, however long. Where no splice frames are
+    found the margin grows, then the whole dance is stitched. The result equals a whole
+    stitch to rounding (tested).
+    """
     if isinstance(placements, Plan):
         placements = placements.placements
     if join not in JOINS:
         raise ChoreoError(f"join policy {join!r} is not one of {', '.join(JOINS)}")
+    placements = tuple(placements)
     fps = float(fps or lib.fps)
-    spans = np.array([[p.start, p.end] for p in placements])
-    end = max(float(duration or 0.0), float(spans[-1, 1]))
+    end = max(float(duration or 0.0), float(placements[-1].end))
     n_frames = int(np.floor(end * fps)) + 1
-    first = np.ceil(spans[:, 0] * fps - 1e-9).astype(int)
-    last = np.ceil(spans[:, 1] * fps - 1e-9).astype(int)  # exclusive
+    settings = (id(lib), fps, n_frames, join, feet)
+    if previous is not None and previous.settings == settings:
+        for margin in (2, 4):
+            done = _restitch(lib, placements, previous, margin)
+            if done is not None:
+                return done
+    joined, seams, start, stay = _joined(lib, placements, fps, 0, n_frames, join)
+    motion = _held(lib, placements, joined, hysteresis(start, stay), 0) if feet else joined
+    return Stitched(motion, seams, joint_positions(motion), joined, np.stack([start, stay]), placements, settings,
+                    n_frames)
+
+
+def _frame_spans(placements: Sequence[Placement], fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """First frame and end frame (exclusive) of every placement [P]."""
+    spans = np.array([[p.start, p.end] for p in placements])
+    return np.ceil(spans[:, 0] * fps - 1e-9).astype(int), np.ceil(spans[:, 1] * fps - 1e-9).astype(int)
+
+
+def _joined(lib: Library, placements: Sequence[Placement], fps: float, frame0: int, n_frames: int,
+            join: str) -> tuple[Motion, np.ndarray, np.ndarray, np.ndarray]:
+    """The placements placed and joined over song frames frame0 .. frame0 + n_frames - 1 (the
+    first one's heading and ground position those of its source): the dance before the foot
+    clean-up, its seams (song frames) and the contact evidence [n_frames, 2] of the pieces as
+    placed."""
+    first, last = _frame_spans(placements, fps)
+    first, last = first - frame0, last - frame0
     J = lib.skeleton.n_joints
     rotations = np.zeros((n_frames, J, 4))
     translations = np.zeros((n_frames, J, 3))
     pieces = {q: resample(lib.dances[lib.dance_index(p.dance, p.mirrored)].motion,
-                          p.source_times(np.arange(first[q], last[q]) / fps))
+                          p.source_times((frame0 + np.arange(first[q], last[q])) / fps))
               for q, p in enumerate(placements) if last[q] > first[q]}
     yaw_start, yaw_end = _piece_headings(lib, list(pieces.values()))
     pos = np.zeros(3)
@@ -105,22 +175,129 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
     translations[last[-1]:] = translations[last[-1] - 1]
     seams = first[1:]
     dance = Motion(lib.skeleton, fps, rotations, translations)
-    contacts = None
-    if feet or join != "cut":
-        contacts = foot_contacts(joint_positions(dance), lib.roles, fps, lib.skeleton.scale(), library_standing(lib))
+    start, stay = contact_evidence(joint_positions(dance), lib.roles, fps, lib.skeleton.scale(), library_standing(lib))
     if join != "cut":
         slerp = np.array([p.join != "inertialise" for p in placements[1:]], bool)
-        _cross_fade(dance, lib, placements, first, last, transforms, np.flatnonzero(slerp) + 1, fps)
-        dance = _inertialise(dance, placements, seams, fps, lib, contacts, skip=slerp)
+        _cross_fade(dance, lib, placements, first, last, transforms, np.flatnonzero(slerp) + 1, frame0, fps)
+        dance = _inertialise(dance, placements, seams, fps, lib, hysteresis(start, stay), skip=slerp)
+    return dance, seams + frame0, start, stay
+
+
+def _held(lib: Library, placements: Sequence[Placement], dance: Motion, contacts: np.ndarray, frame0: int) -> Motion:
+    """``dance`` (song frames frame0 on) with its planted feet held (``core.motion.feet``); a
+    pinned span keeps its own joint rotations, except in the join windows at its edges."""
+    fps, n = dance.fps, dance.n_frames
+    editable = np.ones(n, bool)
+    for p in placements:
+        if p.pinned:
+            lo = int(np.ceil((p.start + p.blend_in) * fps - 1e-9)) - frame0
+            hi = int(np.ceil((p.end - p.blend_out) * fps - 1e-9)) - frame0
+            editable[max(lo, 0):max(hi, 0)] = False
+    return hold_planted_feet(dance, contacts, lib.roles, editable)
+
+
+def _same_motion(a: Placement, b: Placement) -> bool:
+    """The two placements dance the same frames (their cost terms aside)."""
+    return replace(a, cost={}) == replace(b, cost={})
+
+
+def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitched, margin: int) -> Stitched | None:
+    """``stitch`` from ``previous`` with ``margin`` placements either side of the changed ones, or
+    None where no splice frames are found (see ``stitch``)."""
+    _, fps, n_frames, join, feet = previous.settings
+    old = previous.placements
+    P, Q = len(placements), len(old)
+    i = next((k for k in range(min(P, Q)) if not _same_motion(placements[k], old[k])), min(P, Q))
+    if i == P == Q:
+        return previous
+    e = 0  # placements the same from the end
+    while e < min(P, Q) - i and _same_motion(placements[P - 1 - e], old[Q - 1 - e]):
+        e += 1
+    first, last = _frame_spans(placements, fps)
+    lo, hi = max(0, i - margin), min(P - 1, P - 1 - e + margin)
+    if hi < P - 1 and abs(old[hi - (P - Q)].start - placements[hi].start) > 1e-9:
+        return None
+    f0 = 0 if lo == 0 else int(first[lo])
+    f1 = n_frames if hi == P - 1 else int(last[hi])
+    sub, _, start, stay = _joined(lib, placements[lo:hi + 1], fps, f0, f1 - f0, join)
+    decided = (start | ~stay).all(axis=1)
+
+    def splice_frame(q: int, from_end: bool) -> int | None:
+        """A frame of placement q outside its seam windows (with room for the velocity
+        estimates) where both feet's contact states are decided: the first, or the last."""
+        p = placements[q]
+        frames = np.arange(first[q] + int(np.ceil(p.blend_in * fps)) + 3, last[q] - int(np.ceil(p.blend_out * fps)) - 3)
+        hits = frames[decided[frames - f0]]
+        return int(hits[-1] if from_end else hits[0]) if len(hits) else None
+
+    a = splice_frame(lo, False) if lo > 0 else 0
+    b = splice_frame(hi, True) if hi < P - 1 else n_frames
+    if a is None or b is None or a >= b:
+        return None
+    # the joined dance: the previous one to a, the new stitch moved onto it from a, and from b the
+    # previous one moved onto the new stitch
+    rot, trans = previous.joined.rotations.copy(), previous.joined.translations.copy()
+    turn, shift = _rigid_between(sub, a - f0, previous.joined, a) if lo > 0 else (0.0, np.zeros(3))
+    sub_root = _turned(sub.rotations[:, 0], sub.translations[:, 0], turn, shift)
+    later = (0.0, np.zeros(3))
+    if b < n_frames:
+        at_b = Motion(lib.skeleton, fps, sub_root[0][:, None], sub_root[1][:, None])
+        later = _rigid_between(previous.joined, b, at_b, b - f0)
+        rot[b:, 0], trans[b:, 0] = _turned(rot[b:, 0], trans[b:, 0], *later)
+    rot[a:b], trans[a:b] = sub.rotations[a - f0:b - f0], sub.translations[a - f0:b - f0]
+    rot[a:b, 0], trans[a:b, 0] = sub_root[0][a - f0:b - f0], sub_root[1][a - f0:b - f0]
+    joined = Motion(lib.skeleton, fps, rot, trans)
+    evidence = previous.evidence.copy()
+    evidence[:, a:b] = np.stack([start, stay])[:, a - f0:b - f0]
+    motion, r0, r1 = joined, a, b
     if feet:
-        # a pinned span keeps its own joint rotations, except in the join windows at its edges
-        editable = np.ones(n_frames, bool)
-        for p in placements:
-            if p.pinned:
-                editable[int(np.ceil((p.start + p.blend_in) * fps - 1e-9)):
-                         int(np.ceil((p.end - p.blend_out) * fps - 1e-9))] = False
-        dance = hold_planted_feet(dance, contacts, lib.roles, editable)
-    return dance, seams
+        # per foot, the frames to clean up again: the spliced ones and every stretch held, before
+        # or now, that reaches them; the other frames keep their previous legs
+        contacts = hysteresis(*evidence)
+        held = (hold_weights(contacts) > 0) | (hold_weights(hysteresis(*previous.evidence)) > 0)
+        reach = np.zeros(n_frames, bool)
+        reach[max(0, a - BLEND - 1):b + BLEND + 1] = True
+        spans = []
+        for side in range(2):
+            s0, s1 = a, b
+            edges = np.diff(np.concatenate([[0], held[:, side].astype(int), [0]]))
+            for h0, h1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+                if reach[h0:h1].any():
+                    s0, s1 = min(s0, int(h0)), max(s1, int(h1))
+            spans.append((s0, s1))
+        r0, r1 = min(s0 for s0, _ in spans), max(s1 for _, s1 in spans)
+        done = _held(lib, placements, Motion(lib.skeleton, fps, rot[r0:r1], trans[r0:r1]), contacts[r0:r1], r0)
+        final = rot.copy()
+        for side, (s0, s1) in zip(("left", "right"), spans):
+            leg = [lib.roles[f"{side}_{j}"] for j in ("hip", "knee", "foot")]
+            final[:, leg] = previous.motion.rotations[:, leg]
+            final[s0:s1, leg] = done.rotations[s0 - r0:s1 - r0, leg]
+        motion = Motion(lib.skeleton, fps, final, trans)
+    positions = previous.positions.copy()
+    if b < n_frames:
+        positions[b:] = _turned_points(positions[b:], *later)
+    positions[r0:r1] = joint_positions(Motion(lib.skeleton, fps, motion.rotations[r0:r1], trans[r0:r1]))
+    return Stitched(motion, _frame_spans(placements, fps)[0][1:], positions, joined, evidence, placements,
+                    previous.settings, (f1 - f0) + (r1 - r0))
+
+
+def _rigid_between(a: Motion, fa: int, b: Motion, fb: int) -> tuple[float, np.ndarray]:
+    """The turn about the vertical and ground shift that move the root of ``a`` at frame fa onto
+    the root of ``b`` at frame fb."""
+    qa, qb = Rotation.from_quat(a.rotations[fa, 0]), Rotation.from_quat(b.rotations[fb, 0])
+    turn = float((qb * qa.inv()).as_rotvec()[1])
+    return turn, (b.translations[fb, 0] - _turned_points(a.translations[fa, 0], turn, np.zeros(3))) * [1.0, 0.0, 1.0]
+
+
+def _turned(root_rot: np.ndarray, root_pos: np.ndarray, turn: float, shift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Root rotations [n, 4] and positions [n, 3] turned by ``turn`` about the vertical, then shifted."""
+    rot = (_yaw_quats(np.full(len(root_rot), turn)) * Rotation.from_quat(root_rot)).as_quat()
+    return rot, _turned_points(root_pos, turn, shift)
+
+
+def _turned_points(points: np.ndarray, turn: float, shift: np.ndarray) -> np.ndarray:
+    """Points [..., 3] turned by ``turn`` about the vertical, then shifted."""
+    return points @ yaw_matrices(np.array([turn]))[0].T + shift
 
 
 def library_standing(lib: Library) -> np.ndarray:
@@ -163,12 +340,13 @@ def _placed(piece: Motion, turn: float, origin: np.ndarray, pos: np.ndarray) -> 
 
 
 def _cross_fade(dance: Motion, lib: Library, placements: Sequence[Placement], first: np.ndarray, last: np.ndarray,
-                transforms: dict, joins: np.ndarray, fps: float) -> None:
+                transforms: dict, joins: np.ndarray, frame0: int, fps: float) -> None:
     """SLERP seams, in place: over the earlier placement's ``blend_out`` before the seam and the
     later one's ``blend_in`` after it, the earlier motion continued past its end (its warp's
     last stretch goes on; held at its last frame for "slerp-hold") is cross-faded into the
     later one begun early (held at its first frame), joint rotations by SLERP and the root
-    position linearly, the later weight rising from 0 to 1."""
+    position linearly, the later weight rising from 0 to 1. Frame f of ``dance`` is song frame
+    frame0 + f."""
     for q in joins:
         a, b = placements[q - 1], placements[q]
         if q - 1 not in transforms or q not in transforms:
@@ -181,7 +359,7 @@ def _cross_fade(dance: Motion, lib: Library, placements: Sequence[Placement], fi
         sides = []
         for p, r in ((a, q - 1), (b, q)):
             d = lib.dances[lib.dance_index(p.dance, p.mirrored)].motion
-            times = p.source_times(frames / fps)
+            times = p.source_times((frame0 + frames) / fps)
             if b.join == "slerp-hold":  # each side held at its own end frame outside its span
                 times = np.clip(times, p.source_start, p.source_end)
             times = np.clip(times, 0.0, d.duration)
@@ -210,7 +388,7 @@ def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarr
         # a window before the seam is the forward correction of the time-reversed dance
         reverse = lambda m: Motion(m.skeleton, m.fps, m.rotations[::-1].copy(), m.translations[::-1].copy())
         dance = reverse(_join(reverse(dance), n_frames - seams[backward],
-                              np.round(before[backward] * fps).astype(int), lib, contacts[::-1]))
+                              np.round(before[backward] * fps).astype(int), lib, contacts[::-1], reversed_time=True))
     return dance
 
 
@@ -226,9 +404,12 @@ def _seam_windows(seams: np.ndarray, h: np.ndarray, n_frames: int) -> tuple[np.n
     return frames[ok], seam_of[ok], h00[ok], h10[ok]
 
 
-def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted: np.ndarray) -> Motion:
+def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted: np.ndarray,
+          reversed_time: bool = False) -> Motion:
     """Inertialise the frames after each seam over h[s] frames (see the module docstring); a heel
-    ``planted`` [T, 2] must not slide."""
+    ``planted`` [T, 2] must not slide. The root shift that keeps it still carries on to the
+    frames that follow in song time, also when ``dance`` runs backwards (``reversed_time``), so
+    no seam moves the dance before it."""
     T, J = dance.n_frames, dance.skeleton.n_joints
     keep = (seams >= 2) & (seams < T - 1) & (h >= 1)
     seams, h = seams[keep], h[keep]
@@ -268,11 +449,17 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
     translations[window, 0, 1] += before_pos[:, feet, 1].min(axis=1) - after_pos[:, feet, 1].min(axis=1)
     # a planted foot must not slide: cancel its drift via the root
     moved = (after_pos[:, feet[:2]] - before_pos[:, feet[:2]]) * [1, 0, 1]  # [W, 2, 3], 0 outside the windows
-    follows = np.r_[False, np.diff(window) == 1]
-    drift = moved - np.where(follows[:, None, None], np.roll(moved, 1, axis=0), 0.0)
-    lowest = np.argmin(after_pos[:, feet[:2], 1], axis=1)
+    shift = -1 if reversed_time else 1  # rolls the song frame before each window frame onto it
+    earlier = np.roll(moved, shift, axis=0)
+    adjacent = np.roll(window, shift) == window - shift
+    drift = moved - np.where(adjacent[:, None, None], earlier, 0.0)
+    # the lower heel, the planted one where both are as low to a billionth of the skeleton (feet
+    # flat on the floor tie, and a turned copy of the dance must choose alike)
+    height = after_pos[:, feet[:2], 1]
+    level = np.abs(height[:, 1] - height[:, 0]) <= 1e-9 * dance.skeleton.scale()
+    lowest = np.where(level, planted[window, 1] & ~planted[window, 0], height[:, 1] < height[:, 0]).astype(int)
     rows = np.arange(len(window))
     fix = np.zeros((T, 3))
     fix[window] = np.where(planted[window, lowest][:, None], -drift[rows, lowest], 0.0)
-    translations[:, 0] += np.cumsum(fix, axis=0)
+    translations[:, 0] += np.cumsum(fix[::-1], axis=0)[::-1] if reversed_time else np.cumsum(fix, axis=0)
     return Motion(dance.skeleton, dance.fps, rotations, translations)

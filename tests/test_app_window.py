@@ -164,7 +164,8 @@ def test_video_export_from_the_studio(window, qtbot, tmp_path):
     out = tmp_path / "dance.mp4"
     import dataclasses
     made = window.project.stitched()  # already made; the export renders it: a second of it here
-    window.project._dance = dataclasses.replace(made, motion=made.motion.frames(0, 30))
+    window.project._dance = dataclasses.replace(made, stitched=dataclasses.replace(made.stitched,
+                                                                                 motion=made.motion.frames(0, 30)))
     window.export_video(str(out), size=(160, 120))
     qtbot.waitUntil(out.exists, timeout=60000)
 

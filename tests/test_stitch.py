@@ -134,3 +134,30 @@ def test_the_standing_foot_heights_are_the_librarys_own(demo_library, monkeypatc
     lib = load_library(demo_library_path())  # its own, uncached, standing heights
     every = np.concatenate([joint_positions(d.motion) for d in lib.dances])
     assert np.allclose(core.stitch.library_standing(lib), standing_heights(every, lib.roles))
+
+
+def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch(demo_library, demo_song_path):
+    """Pins set one after another change a few bars each: each dance is stitched from the last one
+    (joins made again around the change, later frames moved rigidly, feet held again over every
+    contact reaching the change) and matches a whole stitch of the same plan."""
+    from core.project import Project, set_pin
+    from core.stitch import stitch
+    p = Project(song_path=str(demo_song_path))
+    p._library = demo_library
+    p.generate()
+    duration = p.song.features.duration
+    last = stitch(demo_library, p.plan, duration=duration)
+    rng = np.random.default_rng(4)
+    reused = 0
+    for q in rng.permutation(p.song.n_bars)[:12]:
+        p.history.push(set_pin(p, int(q), demo_library.segments[int(rng.integers(len(demo_library)))].id))
+        p.generate()
+        again = stitch(demo_library, p.plan, duration=duration, previous=last)
+        whole = stitch(demo_library, p.plan, duration=duration)
+        assert np.abs(again.motion.rotations - whole.motion.rotations).max() < 1e-6
+        assert np.abs(again.motion.translations - whole.motion.translations).max() < 1e-6 * demo_library.skeleton.scale()
+        assert np.abs(again.positions - whole.positions).max() < 1e-6 * demo_library.skeleton.scale()
+        assert np.array_equal(again.seams, whole.seams)
+        reused += again.recomputed < whole.recomputed
+        last = again
+    assert reused >= 3  # most pins changed only a few bars

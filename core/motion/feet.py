@@ -48,16 +48,40 @@ def standing_heights(positions: np.ndarray, roles: dict[str, int]) -> np.ndarray
     return np.percentile(positions[:, joints, 1], 5, axis=0)
 
 
-def foot_contacts(positions: np.ndarray, roles: dict[str, int], fps: float, scale: float,
-                  standing: np.ndarray | None = None) -> np.ndarray:
-    """[T, 2] bool contacts of the left and right foot from joint positions [T, J, 3], heights
-    measured from the ``standing`` heights (``standing_heights``; of these frames when not given)."""
+def contact_evidence(positions: np.ndarray, roles: dict[str, int], fps: float, scale: float,
+                     standing: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """[T, 2] bool each: where a contact of the left and right foot may start (low and slow) and
+    where one may last, from joint positions [T, J, 3], heights measured from the ``standing``
+    heights (``standing_heights``; of these frames when not given). Given those, each frame
+    depends on its neighbours only; a contact is on where its latch says (``hysteresis``)."""
     heel = positions[:, [roles["left_foot"], roles["right_foot"]]]
     toe = positions[:, [roles["left_toe"], roles["right_toe"]]]
     standing = standing_heights(positions, roles) if standing is None else standing
     low = np.minimum(heel[..., 1] - standing[0], toe[..., 1] - standing[1]) / scale
     speed = np.linalg.norm(np.gradient(heel[..., [0, 2]], axis=0), axis=-1) * fps / scale
-    return hysteresis((low < CONTACT_ON) & (speed < SPEED_ON), (low < CONTACT_OFF) & (speed < SPEED_OFF))
+    return (low < CONTACT_ON) & (speed < SPEED_ON), (low < CONTACT_OFF) & (speed < SPEED_OFF)
+
+
+def foot_contacts(positions: np.ndarray, roles: dict[str, int], fps: float, scale: float,
+                  standing: np.ndarray | None = None) -> np.ndarray:
+    """[T, 2] bool contacts of the left and right foot from joint positions [T, J, 3]."""
+    return hysteresis(*contact_evidence(positions, roles, fps, scale, standing))
+
+
+def _ramps(on: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hold weights [T] of one foot from its contacts ``on`` [T] (1 in contact, ramping to 0 over
+    BLEND frames before and after), and each frame's distance to the last contact frame before
+    it and to the next after it."""
+    T = len(on)
+    frames = np.arange(T)
+    dist_after = frames - np.maximum.accumulate(np.where(on, frames, -10 * T))
+    dist_before = np.minimum.accumulate(np.where(on, frames, 10 * T)[::-1])[::-1] - frames
+    return np.clip(1 - np.minimum(dist_after, dist_before) / (BLEND + 1), 0, 1), dist_after, dist_before
+
+
+def hold_weights(contacts: np.ndarray) -> np.ndarray:
+    """[T, 2] how much ``hold_planted_feet`` holds each foot at each frame, from contacts [T, 2]."""
+    return np.stack([_ramps(contacts[:, side])[0] for side in range(contacts.shape[1])], axis=1)
 
 
 def _chains(motion: Motion, roles: dict[str, int]) -> list[tuple[int, int, int]] | None:
@@ -99,6 +123,7 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
     T = motion.n_frames
     rotations = motion.rotations.copy()
     glob_q, pos = forward_kinematics(motion)
+    scale = motion.skeleton.scale()
     frames = np.arange(T)
     for side, (hip, knee, ankle) in enumerate(chains):
         on = contacts[:, side]
@@ -107,26 +132,28 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         # each contact holds the foot as it is at the contact's flattest frame (heel and toe lowest)
         edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
         begin, end = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        # heights within a billionth of the skeleton of the lowest are ties, the first taken: a
+        # turned or moved copy of the dance then holds the same frames
         flatness = pos[:, ankle, 1] + pos[:, roles[f"{SIDES[side]}_toe"], 1]
-        flat = np.array([a + int(np.argmin(flatness[a:b])) for a, b in zip(begin, end)])
+        flat = np.array([a + int(np.argmax(flatness[a:b] <= flatness[a:b].min() + 1e-9 * scale))
+                         for a, b in zip(begin, end)])
         landed = np.zeros(T, int)
         landed[begin] = flat
         landed = np.maximum.accumulate(np.where(np.isin(frames, begin), landed, 0))
-        # weights: 1 in contact, ramping over BLEND frames before and after; the held point of
-        # a ramp is that of the nearest contact
-        dist_after = frames - np.maximum.accumulate(np.where(on, frames, -10 * T))
-        dist_before = np.minimum.accumulate(np.where(on, frames, 10 * T)[::-1])[::-1] - frames
-        w = np.clip(1 - np.minimum(dist_after, dist_before) / (BLEND + 1), 0, 1)
+        # the held point of a ramp is that of the nearest contact
+        w, dist_after, dist_before = _ramps(on)
         if editable is not None:
             w = w * editable
         anchor = np.where(on, landed, np.where(dist_after <= dist_before,
                                                landed[np.clip(frames - dist_after, 0, T - 1)],
                                                np.clip(frames + dist_before, 0, T - 1)))
+        # a frame whose foot is where it is held is left exactly as it is
         sel = np.flatnonzero(w > 0)
+        sel = sel[np.abs(w[sel, None] * (pos[anchor[sel], ankle] - pos[sel, ankle])).max(axis=1) >= 1e-9]
+        if not len(sel):
+            continue
         H, K, A = pos[sel, hip], pos[sel, knee], pos[sel, ankle]
         target = A + w[sel, None] * (pos[anchor[sel], ankle] - A)
-        if np.abs(target - A).max() < 1e-9:
-            continue
         l1 = np.linalg.norm(K - H, axis=1)
         l2 = np.linalg.norm(A - K, axis=1)
         to = target - H
