@@ -164,9 +164,11 @@ class Filler:
             self._runs.move_to_end(key)
             return self._runs[key]
         tables = self._new_tables(a, b, left, right, banned)
-        # from whichever end the kept rows reach further: a new pin inside a solved run leaves
-        # one half of each new run solved already
-        bar = a if len(tables.leave) >= len(tables.arrive) else b - 1
+        # from whichever end the kept rows reach further (a new pin inside a solved run leaves one
+        # half of each new run solved already); at first, from the song's start or end when the
+        # run reaches one, the end no pin change moves
+        reach = len(tables.leave) - len(tables.arrive)
+        bar = a if reach > 0 or (reach == 0 and left is not None) else b - 1
         tables = tables.extended(self, bar, bar)
         through = tables.through(bar)
         m = int(np.argmin(through))
