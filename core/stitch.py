@@ -215,8 +215,8 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
         e += 1
     first, last = _frame_spans(placements, fps)
     lo, hi = max(0, i - margin), min(P - 1, P - 1 - e + margin)
-    if hi < P - 1 and abs(old[hi - (P - Q)].start - placements[hi].start) > 1e-9:
-        return None
+    if lo == 0 and hi == P - 1:
+        return None  # nothing to reuse
     f0 = 0 if lo == 0 else int(first[lo])
     f1 = n_frames if hi == P - 1 else int(last[hi])
     sub, _, start, stay = _joined(lib, placements[lo:hi + 1], fps, f0, f1 - f0, join)
