@@ -413,21 +413,31 @@ def test_a_folder_with_a_bad_file_imports_the_rest_and_lists_the_skipped_file(wi
     box.accept()
 
 
-def test_a_song_never_analysed_shows_a_progress_bar_saying_what_it_does(qtbot, write_click, demo_library):
+def test_a_song_never_analysed_shows_a_progress_bar_saying_what_it_does(qtbot, write_click, demo_library,
+                                                                       monkeypatch):
+    from PySide6.QtCore import QThreadPool
     from PySide6.QtWidgets import QProgressBar
     from app.main import make_project
     from app.window import MainWindow
+    shown = []  # what the status bar showed at each progress report (they may all arrive at once)
+
+    def loading(self, fraction, message):
+        loading.original(self, fraction, message)
+        bar = self.findChild(QProgressBar, "load-progress")
+        shown.append((bar.isVisible(), bar.format(), self.ready))
+
+    loading.original = MainWindow._loading
+    monkeypatch.setattr(MainWindow, "_loading", loading)
     song = write_click("fresh.wav", bpm=111, seconds=40)
     w = MainWindow(make_project(str(song)))
     w.show()
     try:
-        bar = w.findChild(QProgressBar, "load-progress")
-        qtbot.waitUntil(lambda: "analysing the song" in bar.format() or w.ready, timeout=10000)
-        assert bar.isVisible() and not w.ready
         qtbot.waitUntil(lambda: w.ready, timeout=60000)
-        assert not bar.isVisible()
+        assert any(visible and "analysing the song" in text and not ready for visible, text, ready in shown)
+        assert not w.findChild(QProgressBar, "load-progress").isVisible()
     finally:
         w.close()
+        QThreadPool.globalInstance().waitForDone(60000)  # the dance's quality report, as main() waits
 
 
 def test_quitting_while_a_worker_generates_touches_no_deleted_widget(qtbot, demo_library, capfd):
