@@ -122,6 +122,8 @@ class Project:
             self._raw_song = self._song = None
         if event == "library":
             self._library = None
+        if event in ("song", "library", "grid"):
+            self._last_stitched = None  # a dance of another song or library: nothing to reuse
         self._notify(event)
 
     def _notify(self, event: str) -> None:

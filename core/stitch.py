@@ -28,7 +28,7 @@ Before the first placement the dancer holds its first pose, after the last its l
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -81,7 +81,7 @@ class Stitched:
     joined : the dance before the foot clean-up
     evidence : [2, T, 2] bool, where a contact of each foot may start and where one may last
         (``core.motion.feet.contact_evidence``, on the pieces as placed)
-    placements, settings : what was stitched and how (library, fps, frames, join, feet)
+    library, placements, settings : what was stitched and how (fps, frames, join, feet)
     recomputed : frames this stitch computed (all of them unless it reused an earlier one)
     """
 
@@ -90,6 +90,7 @@ class Stitched:
     positions: np.ndarray
     joined: Motion
     evidence: np.ndarray
+    library: Library = field(repr=False)
     placements: tuple[Placement, ...]
     settings: tuple
     recomputed: int
@@ -121,16 +122,16 @@ def stitch(lib: Library, placements: Plan | Sequence[Placement], fps: float | No
     fps = float(fps or lib.fps)
     end = max(float(duration or 0.0), float(placements[-1].end))
     n_frames = int(np.floor(end * fps)) + 1
-    settings = (id(lib), fps, n_frames, join, feet)
-    if previous is not None and previous.settings == settings:
+    settings = (fps, n_frames, join, feet)
+    if previous is not None and previous.library is lib and previous.settings == settings:
         for margin in (2, 4):
             done = _restitch(lib, placements, previous, margin)
             if done is not None:
                 return done
     joined, seams, start, stay = _joined(lib, placements, fps, 0, n_frames, join)
     motion = _held(lib, placements, joined, hysteresis(start, stay), 0) if feet else joined
-    return Stitched(motion, seams, joint_positions(motion), joined, np.stack([start, stay]), placements, settings,
-                    n_frames)
+    return Stitched(motion, seams, joint_positions(motion), joined, np.stack([start, stay]), lib, placements,
+                    settings, n_frames)
 
 
 def _frame_spans(placements: Sequence[Placement], fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +205,7 @@ def _same_motion(a: Placement, b: Placement) -> bool:
 def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitched, margin: int) -> Stitched | None:
     """``stitch`` from ``previous`` with ``margin`` placements either side of the changed ones, or
     None where no splice frames are found (see ``stitch``)."""
-    _, fps, n_frames, join, feet = previous.settings
+    fps, n_frames, join, feet = previous.settings
     old = previous.placements
     P, Q = len(placements), len(old)
     i = next((k for k in range(min(P, Q)) if not _same_motion(placements[k], old[k])), min(P, Q))
@@ -277,7 +278,7 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
     if b < n_frames:
         positions[b:] = _turned_points(positions[b:], *later)
     positions[r0:r1] = joint_positions(Motion(lib.skeleton, fps, motion.rotations[r0:r1], trans[r0:r1]))
-    return Stitched(motion, _frame_spans(placements, fps)[0][1:], positions, joined, evidence, placements,
+    return Stitched(motion, _frame_spans(placements, fps)[0][1:], positions, joined, evidence, lib, placements,
                     previous.settings, (f1 - f0) + (r1 - r0))
 
 
