@@ -42,9 +42,14 @@ def connect_cost_matrix(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: 
     close to x_A (a source continuing into its next bar), so they run in float64,
     in blocks small enough to stay in the processor's cache.
     """
-    NA, NB = len(exit_dir), len(entry_dir)
-    X, E = unit_vectors(exit_dir), unit_vectors(entry_dir)
-    RA, RB = unit_vectors(exit_rate), unit_vectors(entry_rate)
+    return connect_cost_matrix_units(unit_vectors(exit_dir), unit_vectors(exit_rate), unit_vectors(entry_dir),
+                                     unit_vectors(entry_rate))
+
+
+def connect_cost_matrix_units(X: np.ndarray, RA: np.ndarray, E: np.ndarray, RB: np.ndarray) -> np.ndarray:
+    """``connect_cost_matrix`` of directions already of unit length (or 0): a library normalises
+    its join features once and takes blocks of them."""
+    NA, NB = len(X), len(E)
     L = X.shape[1]
     pose_a = (X * LINK_WEIGHTS[None, :, None]).reshape(NA, -1)
     pose_b = E.reshape(NB, -1)

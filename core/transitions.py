@@ -35,7 +35,7 @@ import numpy as np
 
 from . import cache
 from .errors import Cancelled
-from .connect import connect_cost_matrix, connect_cost_units, unit_vectors
+from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
@@ -62,18 +62,23 @@ class FeatureCosts:
         self.f = f
         self._units = None
 
-    def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """C_connect [n] of the index pairs (a[i], b[i])."""
-        if self._units is None:  # the join directions normalised once, in memory, for every later pair
+    def units(self) -> list[np.ndarray]:
+        """The join directions exit_dir, exit_rate, entry_dir, entry_rate normalised, in memory,
+        made once for every later pair and block."""
+        if self._units is None:
             self._units = [unit_vectors(np.array(x, float)) for x in (self.f.exit_dir, self.f.exit_rate,
                                                                       self.f.entry_dir, self.f.entry_rate)]
-        x, ra, e, rb = self._units
+        return self._units
+
+    def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """C_connect [n] of the index pairs (a[i], b[i])."""
+        x, ra, e, rb = self.units()
         return connect_cost_units(x[a], ra[a], e[b], rb[b]).astype(np.float32)
 
     def block(self, rows: np.ndarray | slice, cols: np.ndarray | slice) -> np.ndarray:
         """C_connect [len(rows), len(cols)] from segments ``rows`` into segments ``cols``."""
-        f = self.f
-        return connect_cost_matrix(f.exit_dir[rows], f.exit_rate[rows], f.entry_dir[cols], f.entry_rate[cols])
+        x, ra, e, rb = self.units()
+        return connect_cost_matrix_units(x[rows], ra[rows], e[cols], rb[cols])
 
 
 class MatrixCosts:
