@@ -136,6 +136,12 @@ def test_the_standing_foot_heights_are_the_librarys_own(demo_library, monkeypatc
     assert np.allclose(core.stitch.library_standing(lib), standing_heights(every, lib.roles))
 
 
+def same_rotations(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
+    """Quaternions [..., 4] a and b are the same rotations within ``tol`` (q and -q are one)."""
+    sign = np.where((a * b).sum(axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    return bool(np.abs(a * sign - b).max() < tol)
+
+
 def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch(demo_library, demo_song_path):
     """Pins set one after another change a few bars each: each dance is stitched from the last one
     (joins made again around the change, later frames moved rigidly, feet held again over every
@@ -154,10 +160,41 @@ def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch(demo_library, demo_
         p.generate()
         again = stitch(demo_library, p.plan, duration=duration, previous=last)
         whole = stitch(demo_library, p.plan, duration=duration)
-        assert np.abs(again.motion.rotations - whole.motion.rotations).max() < 1e-6
+        assert same_rotations(again.motion.rotations, whole.motion.rotations, 1e-6)
         assert np.abs(again.motion.translations - whole.motion.translations).max() < 1e-6 * demo_library.skeleton.scale()
         assert np.abs(again.positions - whole.positions).max() < 1e-6 * demo_library.skeleton.scale()
         assert np.array_equal(again.seams, whole.seams)
         reused += again.recomputed < whole.recomputed
         last = again
     assert reused >= 3  # most pins changed only a few bars
+
+
+def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch_on_real_captures(shared_bvh_dir, demo_song_path,
+                                                                            tmp_path):
+    """The same on the Perfume captures (mirrored, 128 bpm), whose turns wrap past half a turn,
+    so the root's quaternions may come out with the other sign: the same rotations."""
+    import shutil
+    from core.library import build_library
+    from core.project import Project, set_pin
+    from core.stitch import stitch
+    for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
+        shutil.copy(f, tmp_path / f.name)
+    lib = build_library(tmp_path, bpm=128.0, mirror=True)
+    p = Project(song_path=str(demo_song_path))
+    p._library = lib
+    p.generate()
+    duration = p.song.features.duration
+    last = stitch(lib, p.plan, duration=duration)
+    rng = np.random.default_rng(1)
+    reused = 0
+    for q in rng.permutation(p.song.n_bars)[:8]:
+        p.history.push(set_pin(p, int(q), lib.segments[int(rng.integers(len(lib)))].id))
+        p.generate()
+        again = stitch(lib, p.plan, duration=duration, previous=last)
+        whole = stitch(lib, p.plan, duration=duration)
+        assert same_rotations(again.motion.rotations, whole.motion.rotations, 1e-6)
+        assert np.abs(again.motion.translations - whole.motion.translations).max() < 1e-6 * lib.skeleton.scale()
+        assert np.abs(again.positions - whole.positions).max() < 1e-6 * lib.skeleton.scale()
+        reused += again.recomputed < whole.recomputed
+        last = again
+    assert reused >= 2
