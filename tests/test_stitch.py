@@ -142,31 +142,38 @@ def same_rotations(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
     return bool(np.abs(a * sign - b).max() < tol)
 
 
+def reuses_matching_whole_stitches(lib, song_path, seed: int, pins: int) -> int:
+    """Set ``pins`` random pins one after another, generating after each; stitch each dance from
+    the last one and check it against a whole stitch of the same plan. Returns how many of those
+    stitches reused the last one."""
+    from core.project import Project, set_pin
+    from core.stitch import stitch
+    p = Project(song_path=str(song_path))
+    p._library = lib
+    p.generate()
+    duration = p.song.features.duration
+    last = stitch(lib, p.plan, duration=duration)
+    rng = np.random.default_rng(seed)
+    reused = 0
+    for q in rng.permutation(p.song.n_bars)[:pins]:
+        p.history.push(set_pin(p, int(q), lib.segments[int(rng.integers(len(lib)))].id))
+        p.generate()
+        again = stitch(lib, p.plan, duration=duration, previous=last)
+        whole = stitch(lib, p.plan, duration=duration)
+        assert same_rotations(again.motion.rotations, whole.motion.rotations, 1e-6)
+        assert np.abs(again.motion.translations - whole.motion.translations).max() < 1e-6 * lib.skeleton.scale()
+        assert np.abs(again.positions - whole.positions).max() < 1e-6 * lib.skeleton.scale()
+        assert np.array_equal(again.seams, whole.seams)
+        reused += again.recomputed < whole.recomputed
+        last = again
+    return reused
+
+
 def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch(demo_library, demo_song_path):
     """Pins set one after another change a few bars each: each dance is stitched from the last one
     (joins made again around the change, later frames moved rigidly, feet held again over every
     contact reaching the change) and matches a whole stitch of the same plan."""
-    from core.project import Project, set_pin
-    from core.stitch import stitch
-    p = Project(song_path=str(demo_song_path))
-    p._library = demo_library
-    p.generate()
-    duration = p.song.features.duration
-    last = stitch(demo_library, p.plan, duration=duration)
-    rng = np.random.default_rng(4)
-    reused = 0
-    for q in rng.permutation(p.song.n_bars)[:12]:
-        p.history.push(set_pin(p, int(q), demo_library.segments[int(rng.integers(len(demo_library)))].id))
-        p.generate()
-        again = stitch(demo_library, p.plan, duration=duration, previous=last)
-        whole = stitch(demo_library, p.plan, duration=duration)
-        assert same_rotations(again.motion.rotations, whole.motion.rotations, 1e-6)
-        assert np.abs(again.motion.translations - whole.motion.translations).max() < 1e-6 * demo_library.skeleton.scale()
-        assert np.abs(again.positions - whole.positions).max() < 1e-6 * demo_library.skeleton.scale()
-        assert np.array_equal(again.seams, whole.seams)
-        reused += again.recomputed < whole.recomputed
-        last = again
-    assert reused >= 3  # most pins changed only a few bars
+    assert reuses_matching_whole_stitches(demo_library, demo_song_path, seed=4, pins=12) >= 3
 
 
 def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch_on_real_captures(shared_bvh_dir, demo_song_path,
@@ -175,26 +182,7 @@ def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch_on_real_captures(sh
     so the root's quaternions may come out with the other sign: the same rotations."""
     import shutil
     from core.library import build_library
-    from core.project import Project, set_pin
-    from core.stitch import stitch
     for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
         shutil.copy(f, tmp_path / f.name)
     lib = build_library(tmp_path, bpm=128.0, mirror=True)
-    p = Project(song_path=str(demo_song_path))
-    p._library = lib
-    p.generate()
-    duration = p.song.features.duration
-    last = stitch(lib, p.plan, duration=duration)
-    rng = np.random.default_rng(1)
-    reused = 0
-    for q in rng.permutation(p.song.n_bars)[:8]:
-        p.history.push(set_pin(p, int(q), lib.segments[int(rng.integers(len(lib)))].id))
-        p.generate()
-        again = stitch(lib, p.plan, duration=duration, previous=last)
-        whole = stitch(lib, p.plan, duration=duration)
-        assert same_rotations(again.motion.rotations, whole.motion.rotations, 1e-6)
-        assert np.abs(again.motion.translations - whole.motion.translations).max() < 1e-6 * lib.skeleton.scale()
-        assert np.abs(again.positions - whole.positions).max() < 1e-6 * lib.skeleton.scale()
-        reused += again.recomputed < whole.recomputed
-        last = again
-    assert reused >= 2
+    assert reuses_matching_whole_stitches(lib, demo_song_path, seed=1, pins=8) >= 2
