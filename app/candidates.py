@@ -187,4 +187,4 @@ class CandidateGrid(QWidget):
 
     def tick(self) -> None:
         for cell in self.cells:
-            cell.view.update()
+            cell.view.tick()

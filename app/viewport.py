@@ -35,6 +35,7 @@ class DanceView(QOpenGLWidget):
         self._pan = np.zeros(3)
         self._last: QPointF | None = None
         self._t0 = time.monotonic()
+        self._drawn: int | None = None  # the frame on screen
 
     def set_dance(self, skeleton, positions: np.ndarray | None, fps: float) -> None:
         if skeleton is not self.skeleton:
@@ -58,6 +59,12 @@ class DanceView(QOpenGLWidget):
             return int((time.monotonic() - self._t0) * self.fps) % n
         return int(np.clip(self.clock() * self.fps, 0, n - 1))
 
+    def tick(self) -> None:
+        """Repaint when the frame to show has changed: a paused or hidden view costs nothing
+        (with software OpenGL a repaint per timer tick kept both cores busy)."""
+        if self.isVisible() and self.positions is not None and self.current_frame() != self._drawn:
+            self.update()
+
     def paintGL(self) -> None:
         if self.ctx is None:
             return
@@ -70,7 +77,7 @@ class DanceView(QOpenGLWidget):
             return
         if self.renderer is None:
             self.renderer = DanceRenderer(self.ctx, self.skeleton)
-        frame = self.current_frame()
+        frame = self._drawn = self.current_frame()
         pose = self.positions[frame]
         if not self.interactive:
             aspect = size[0] / max(size[1], 1)

@@ -595,8 +595,11 @@ class MainWindow(QMainWindow):
         if self.project._song is not None:
             self.time_label.setText(time_readout(t, self.project.song.grid))
         if not self.exporting:  # the export's renderer and encoder get both cores meanwhile
-            self.viewport.update()
-            self.grid.tick()
+            self.viewport.tick()
+            # the looping previews rest while a worker computes (a training takes minutes) and
+            # behind a dialog or another application
+            if self.isActiveWindow() and not self.busy:
+                self.grid.tick()
 
     def _refresh_devices(self) -> None:
         """The output devices as PortAudio sees them now, the one that plays checked."""

@@ -3,7 +3,7 @@ import json
 
 import numpy as np
 import pytest
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QEvent, QObject, Qt
 
 from core.motion.bvh import read_bvh
 from core.music.beats import TRACKER_NAMES, load_madmom
@@ -106,6 +106,41 @@ def test_viewport_shows_the_dancer(window, qtbot):
                        for y in range(0, image.height(), 8)])
     clear = np.round(np.array(CLEAR_COLOR) * 255)
     assert (np.abs(pixels - clear).sum(axis=2) > 60).mean() > 0.01
+
+
+class PaintCounter(QObject):
+    def __init__(self, widget):
+        super().__init__()
+        self.count = 0
+        widget.installEventFilter(self)
+
+    def eventFilter(self, obj, event):
+        self.count += event.type() == QEvent.Paint
+        return False
+
+
+def test_a_paused_studio_repaints_nothing_until_the_frame_to_show_changes(window, qtbot):
+    """With software OpenGL a repaint per timer tick kept both cores busy, starving the workers."""
+    paints = PaintCounter(window.viewport)
+    qtbot.wait(600)
+    assert paints.count == 0
+    window.seek(2.0)
+    qtbot.waitUntil(lambda: paints.count >= 1, timeout=5000)
+    qtbot.wait(300)
+    assert paints.count == 1
+
+
+def test_the_looping_previews_rest_while_a_worker_computes(window, qtbot):
+    window.select_bar(2)
+    qtbot.waitUntil(lambda: 2 in window.candidates_of, timeout=30000)
+    paints = PaintCounter(window.grid.cells[0].view)
+    qtbot.waitUntil(lambda: paints.count >= 3, timeout=5000)  # a preview plays
+    window.busy = True  # as while a model trains
+    qtbot.wait(50)
+    paints.count = 0
+    qtbot.wait(500)
+    window.busy = False
+    assert paints.count == 0
 
 
 def test_grid_correction_updates_bars_and_refills(window, qtbot):
@@ -497,8 +532,9 @@ def test_choosing_the_two_level_method_trains_it_with_a_progress_dialog_then_gen
     qtbot.waitUntil(lambda: w.findChild(QProgressDialog, "method-preparation") is not None, timeout=120000)
     dialog = w.findChild(QProgressDialog, "method-preparation")
     qtbot.waitUntil(lambda: "epoch" in dialog.labelText(), timeout=60000)
+    # a bound on a loaded machine, not a speed target (that is benchmarks/bench_two_level.py)
     qtbot.waitUntil(lambda: not w.busy and w.project.plan is not None and w.project.plan.method == "two-level",
-                    timeout=120000)
+                    timeout=300000)
     assert not dialog.isVisible()
     assert w.project.plan.start == pytest.approx(w.project.song.grid.bars[0, 0])
 
