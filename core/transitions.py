@@ -44,7 +44,36 @@ PAIR_CHUNK = 1 << 22  # candidate joins tested at a time by the last stage of a 
 # the work of a layer step, counted in listed joins read by its first stage (about 2.5 ns each on
 # this machine): a step's fixed cost, a join read by the second stage, an exact join of the third
 WORK_PER_STEP, WORK_PER_DEEP_JOIN, WORK_PER_PAIR = 20_000, 3, 400
+PARALLEL_JOINS = 1 << 18  # a layer stage reading more listed joins than this reads them on every core
 log = logging.getLogger("choreo")
+_step_pool: ThreadPoolExecutor | None = None
+
+
+def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, starts: np.ndarray,
+                    edges: np.ndarray | None = None) -> np.ndarray:
+    """min over the joins e of each group of cost[src[e]] + weight[e].
+
+    Groups are consecutive runs of ``edges`` (all of src's entries when None), none empty,
+    beginning at ``starts`` [G]. Long inputs are split at group boundaries over every core
+    (numpy releases the interpreter lock while it gathers and reduces).
+    """
+    global _step_pool
+    n = len(src) if edges is None else len(edges)
+    G = len(starts)
+
+    def part(g0: int, g1: int) -> np.ndarray:
+        a, b = int(starts[g0]), int(starts[g1]) if g1 < G else n
+        e = slice(a, b) if edges is None else edges[a:b]
+        return np.minimum.reduceat(cost[src[e]] + weight[e], starts[g0:g1] - a)
+
+    workers = os.cpu_count() or 1
+    if n < PARALLEL_JOINS or workers == 1:
+        return part(0, G)
+    cuts = np.unique(np.searchsorted(starts, np.arange(1, workers) * (n / workers)))
+    bounds = [0, *(int(c) for c in cuts if 0 < c < G), G]
+    if _step_pool is None:
+        _step_pool = ThreadPoolExecutor(workers, thread_name_prefix="choreo-layer-step")
+    return np.concatenate(list(_step_pool.map(part, bounds[:-1], bounds[1:])))
 
 
 def layer_k(n_segments: int) -> int:
@@ -52,7 +81,6 @@ def layer_k(n_segments: int) -> int:
     19,200 segments (the bigger the library, the more joins into a segment are nearly as cheap
     as its cheapest; measured by ``benchmarks/bench_engine.py``)."""
     return int(np.clip(n_segments // 150, 32, 128))
-
 
 
 class FeatureCosts:
@@ -290,12 +318,25 @@ class ListedJoins:
     cheapest successors, once each, grouped by B (``TransitionGraph.in_edges``). A join left out
     lists neither end, so w(A, B) >= max(floor_in(B), floor_out(A)), the depth-th cheapest join
     into B and out of A; sorting A by floor_out turns the least cost over left-out joins into one
-    prefix and one suffix minimum per layer.
+    prefix and one suffix minimum per layer. With ``read`` (a shallower depth whose joins a step
+    has read already) the joins listed at that depth are left out of the groups (B's place
+    in them and the floors stay those of ``depth``).
     """
 
-    def __init__(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
+    def __init__(self, graph: "TransitionGraph", depth: int, beta: float, read: int = 0) -> None:
         M = graph.n_segments
-        self.src, self.starts, cost = graph.in_edges(depth)
+        src, starts, cost = graph.in_edges(depth)
+        if 0 < read < depth:
+            group = np.repeat(np.arange(M), np.diff(starts))
+            place = np.arange(len(src)) - starts[group]
+            # B's first ``read`` predecessors, and an A that lists B among its first ``read``
+            # successors (surely when cheaper than its read-th; a tie stays, read twice)
+            keep = (place >= read) & ((place < depth) | (cost >= graph.succ_cost[src, read - 1]))
+            src, cost = src[keep], cost[keep]
+            starts = np.zeros(M + 1, np.int64)
+            np.cumsum(np.bincount(group[keep], minlength=M), out=starts[1:])
+        self.starts = starts
+        self.src = src.astype(np.intp)  # numpy gathers with int32 indices at half the speed
         self.weight = (beta * cost).astype(np.float32)
         self.complete = depth >= M - 1
         floor_in = (beta * graph.pred_cost[:, depth - 1]).astype(np.float32)
@@ -305,18 +346,15 @@ class ListedJoins:
         self.floor_out_sorted = self.floor_out[self.by_floor_out]
         # A with floor_out(A) <= floor_in(B) are bounded by floor_in(B), the others by their own floor
         self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
-        self._buffer = np.empty(len(self.src), np.float32)
 
     def minimum(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
         """The least cost[A] + w(A, B) over B's listed in-edges, for every B or for ``targets``."""
         if targets is None:
-            vals = np.take(cost, self.src, out=self._buffer)
-            vals += self.weight
-            return np.minimum.reduceat(vals, self.starts[:-1])
+            return least_per_group(cost, self.src, self.weight, self.starts[:-1])
         lengths = self.starts[targets + 1] - self.starts[targets]
         offsets = np.cumsum(lengths) - lengths
         edges = np.repeat(self.starts[targets] - offsets, lengths) + np.arange(lengths.sum())
-        return np.minimum.reduceat(cost[self.src[edges]] + self.weight[edges], offsets)
+        return least_per_group(cost, self.src, self.weight, offsets, edges)
 
     def bound(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
         """A lower bound on cost[A] + w(A, B) over the joins into B that are not listed."""
@@ -371,7 +409,7 @@ class LayerRelaxer:
     def __post_init__(self) -> None:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
-        self.second = ListedJoins(g, g.pred.shape[1], self.beta)
+        self.second = ListedJoins(g, g.pred.shape[1], self.beta, read=g.k)
 
     @property
     def n_edges(self) -> int:

@@ -7,7 +7,8 @@ import pytest
 from core.connect import connect_cost_matrix
 from core.errors import Cancelled
 from core.fill import Filler, layered_shortest_path
-from core.transitions import LayerRelaxer, build_graph, cached_graph, graph_from_matrix
+from core import transitions
+from core.transitions import LayerRelaxer, build_graph, cached_graph, graph_from_matrix, least_per_group
 from resources.synthetic_library import random_library
 
 
@@ -55,6 +56,25 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
             # the predecessor reaches it
             assert total[relaxer.predecessor(cost, b, best[b]), b] == pytest.approx(best[b], rel=1e-6)
     assert relaxer.layers == 4
+
+
+@pytest.mark.parametrize("cores", [2, 3, 8])
+def test_a_long_stage_read_on_every_core_gives_each_groups_least_join(monkeypatch, cores):
+    monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
+    monkeypatch.setattr(transitions.os, "cpu_count", lambda: cores)
+    rng = np.random.default_rng(cores)
+    sizes = rng.integers(1, 40, 101)  # groups of uneven length
+    starts = np.cumsum(sizes) - sizes
+    src = rng.integers(0, 50, sizes.sum())
+    weight = rng.random(sizes.sum()).astype(np.float32)
+    weight[(starts + sizes - 1)[::2]] -= 1  # the least join last in some groups, first in others
+    weight[starts[1::2]] -= 1
+    cost = rng.random(50).astype(np.float32)
+    direct = [min(cost[src[e]] + weight[e] for e in range(a, a + n)) for a, n in zip(starts, sizes)]
+    np.testing.assert_array_equal(least_per_group(cost, src, weight, starts), direct)
+    edges = rng.permutation(sizes.sum())  # groups of gathered joins, as a step for some targets reads them
+    direct = [min(cost[src[e]] + weight[e] for e in edges[a:a + n]) for a, n in zip(starts, sizes)]
+    np.testing.assert_array_equal(least_per_group(cost, src, weight, starts, edges), direct)
 
 
 def test_the_exact_joins_complete_the_steps_no_list_proves():
