@@ -96,10 +96,13 @@ def connect_cost_pairs(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: n
 
 def connect_cost_units(x: np.ndarray, ra: np.ndarray, e: np.ndarray, rb: np.ndarray) -> np.ndarray:
     """``connect_cost_pairs`` of directions already of unit length (or 0), h(v) of each argument:
-    a library normalises its join features once and gathers pairs from them."""
+    a library normalises its join features once and gathers pairs from them. S_move's link term
+    is g[d . r_A] g[d . r_B] / |d|^2 with d = e - x, as in ``connect_cost_matrix``."""
     gap = e - x
-    n2 = np.einsum("nlk,nlk->nl", gap, gap)[..., None]
-    d = np.where(n2 > STILL, gap / np.sqrt(np.maximum(n2, STILL)), 0.0)
-    s_pose = np.einsum("nlk,nlk->nl", x, e)
-    s_move = np.maximum(np.einsum("nlk,nlk->nl", d, ra), 0) * np.maximum(np.einsum("nlk,nlk->nl", d, rb), 0)
-    return 1.0 / np.maximum((s_pose + s_move) @ LINK_WEIGHTS, EPS) ** 2
+    dot = lambda u, v: np.einsum("nlk,nlk->nl", u, v)
+    n2 = dot(gap, gap)
+    s_move = np.maximum(dot(gap, ra), 0) * np.maximum(dot(gap, rb), 0)
+    moved = n2 > STILL  # h(0) = 0: the link term vanishes
+    np.divide(s_move, n2, out=s_move, where=moved)
+    s_move[~moved] = 0
+    return 1.0 / np.maximum((dot(x, e) + s_move) @ LINK_WEIGHTS, EPS) ** 2

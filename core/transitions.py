@@ -40,6 +40,7 @@ from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
+PAIRS_PER_BLOCK = 2048  # exact joins computed at a time
 PAIR_CHUNK = 1 << 22  # candidate joins tested at a time by the last stage of a layer step
 # the work of a layer step, counted in listed joins read by its first stage (about 2.5 ns each on
 # this machine): a step's fixed cost, a join read by the second stage, an exact join of the third
@@ -99,9 +100,14 @@ class FeatureCosts:
         return self._units
 
     def pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """C_connect [n] of the index pairs (a[i], b[i])."""
+        """C_connect [n] of the index pairs (a[i], b[i]), PAIRS_PER_BLOCK at a time (their
+        temporaries stay in the processor's cache)."""
         x, ra, e, rb = self.units()
-        return connect_cost_units(x[a], ra[a], e[b], rb[b]).astype(np.float32)
+        out = np.empty(len(a), np.float32)
+        for i in range(0, len(a), PAIRS_PER_BLOCK):
+            ai, bi = a[i:i + PAIRS_PER_BLOCK], b[i:i + PAIRS_PER_BLOCK]
+            out[i:i + PAIRS_PER_BLOCK] = connect_cost_units(x[ai], ra[ai], e[bi], rb[bi])
+        return out
 
     def block(self, rows: np.ndarray | slice, cols: np.ndarray | slice) -> np.ndarray:
         """C_connect [len(rows), len(cols)] from segments ``rows`` into segments ``cols``."""

@@ -21,6 +21,8 @@ def test_connect_cost_follows_equations_7_to_9(demo_library):
             step = h(f.entry_dir[b, l] - f.exit_dir[a, l])
             s_move += gamma[l] * max(step @ h(f.exit_rate[a, l]), 0) * max(step @ h(f.entry_rate[b, l]), 0)
         assert c[a, b] == pytest.approx(1 / max(s_pose + s_move, 0.05) ** 2, rel=1e-3)
+        pair = connect_cost_pairs(f.exit_dir[[a]], f.exit_rate[[a]], f.entry_dir[[b]], f.entry_rate[[b]])[0]
+        assert pair == pytest.approx(1 / max(s_pose + s_move, 0.05) ** 2, rel=1e-9)
 
 
 def test_connect_cost_is_lowest_for_the_natural_continuation(demo_library):
