@@ -46,6 +46,7 @@ PAIR_CHUNK = 1 << 22  # candidate joins tested at a time by the last stage of a 
 # this machine): a step's fixed cost, a join read by the second stage, an exact join of the third
 WORK_PER_STEP, WORK_PER_DEEP_JOIN, WORK_PER_PAIR = 20_000, 3, 400
 PARALLEL_JOINS = 1 << 18  # a layer stage reading more listed joins than this reads them on every core
+CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
 _step_pool: ThreadPoolExecutor | None = None
 
@@ -67,7 +68,7 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
         e = slice(a, b) if edges is None else edges[a:b]
         return np.minimum.reduceat(cost[src[e]] + weight[e], starts[g0:g1] - a)
 
-    workers = os.cpu_count() or 1
+    workers = CORES
     if n < PARALLEL_JOINS or workers == 1:
         return part(0, G)
     cuts = np.unique(np.searchsorted(starts, np.arange(1, workers) * (n / workers)))

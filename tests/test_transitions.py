@@ -61,7 +61,7 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
 @pytest.mark.parametrize("cores", [2, 3, 8])
 def test_a_long_stage_read_on_every_core_gives_each_groups_least_join(monkeypatch, cores):
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
-    monkeypatch.setattr(transitions.os, "cpu_count", lambda: cores)
+    monkeypatch.setattr(transitions, "CORES", cores)
     rng = np.random.default_rng(cores)
     sizes = rng.integers(1, 40, 101)  # groups of uneven length
     starts = np.cumsum(sizes) - sizes
