@@ -59,7 +59,6 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
     beginning at ``starts`` [G]. Long inputs are split at group boundaries over every core
     (numpy releases the interpreter lock while it gathers and reduces).
     """
-    global _step_pool
     n = len(src) if edges is None else len(edges)
     G = len(starts)
 
@@ -73,9 +72,15 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
         return part(0, G)
     cuts = np.unique(np.searchsorted(starts, np.arange(1, workers) * (n / workers)))
     bounds = [0, *(int(c) for c in cuts if 0 < c < G), G]
+    return np.concatenate(list(step_pool().map(part, bounds[:-1], bounds[1:])))
+
+
+def step_pool() -> ThreadPoolExecutor:
+    """The threads, one per core, that long layer stages are split over (made once)."""
+    global _step_pool
     if _step_pool is None:
-        _step_pool = ThreadPoolExecutor(workers, thread_name_prefix="choreo-layer-step")
-    return np.concatenate(list(_step_pool.map(part, bounds[:-1], bounds[1:])))
+        _step_pool = ThreadPoolExecutor(CORES, thread_name_prefix="choreo-layer-step")
+    return _step_pool
 
 
 def layer_k(n_segments: int) -> int:
@@ -105,9 +110,17 @@ class FeatureCosts:
         temporaries stay in the processor's cache)."""
         x, ra, e, rb = self.units()
         out = np.empty(len(a), np.float32)
-        for i in range(0, len(a), PAIRS_PER_BLOCK):
-            ai, bi = a[i:i + PAIRS_PER_BLOCK], b[i:i + PAIRS_PER_BLOCK]
-            out[i:i + PAIRS_PER_BLOCK] = connect_cost_units(x[ai], ra[ai], e[bi], rb[bi])
+
+        def blocks(first: int, last: int) -> None:
+            for i in range(first, last, PAIRS_PER_BLOCK):
+                j = min(i + PAIRS_PER_BLOCK, last)
+                out[i:j] = connect_cost_units(x[a[i:j]], ra[a[i:j]], e[b[i:j]], rb[b[i:j]])
+
+        if len(a) < CORES * 8 * PAIRS_PER_BLOCK:
+            blocks(0, len(a))
+        else:  # on every core: numpy releases the interpreter lock in its loops
+            cuts = [len(a) * i // CORES for i in range(CORES + 1)]
+            list(step_pool().map(blocks, cuts[:-1], cuts[1:]))
         return out
 
     def block(self, rows: np.ndarray | slice, cols: np.ndarray | slice) -> np.ndarray:
@@ -467,17 +480,35 @@ class LayerRelaxer:
     def _unexcluded(self, cost: np.ndarray, targets: np.ndarray, limit: np.ndarray):
         """The joins (A, B) into ``targets`` that the deep bound does not put above ``limit``
         [len(targets)]: cost[A] + max(floor_in(B), floor_out(A)) <= limit(B). Yields index
-        arrays A, B and cost[A] + w(A, B) (exact), at most PAIR_CHUNK candidates at a time."""
+        arrays A, B and cost[A] + w(A, B) (exact), at most about PAIR_CHUNK candidates at a time.
+
+        An A with floor_out(A) <= floor_in(B) needs cost[A] <= limit(B) - floor_in(B), the others
+        cost[A] + floor_out(A) <= limit(B): each a prefix of the sources sorted by that value,
+        so only those prefixes are read, not every (source, target) pair.
+        """
         s = self.second
-        sources = np.flatnonzero(cost + np.maximum(s.floor_out, s.floor_in[targets].min()) <= limit.max())
-        chunk = max(1, PAIR_CHUNK // max(len(sources), 1))
-        for c0 in range(0, len(targets), chunk):
-            t = targets[c0:c0 + chunk]
-            ok = cost[sources] + np.maximum(s.floor_in[t, None], s.floor_out[sources]) <= limit[c0:c0 + chunk, None]
-            ti, ai = np.nonzero(ok)
-            a, b = sources[ai], t[ti]
-            w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
-            w[a == b] = np.inf
-            self.exact_pairs += len(a)
-            self.work += WORK_PER_PAIR * len(a)
-            yield a, b, cost[a] + w
+        floor_in = s.floor_in[targets]
+        sources = np.flatnonzero(cost + np.maximum(s.floor_out, floor_in.min()) <= limit.max())
+        reach = cost + s.floor_out
+        generous = lambda v: v + np.abs(v) * 1e-6 + 1e-30  # float32 rounding: the exact test decides
+        for value, threshold, own_floor in ((cost, limit - floor_in, False), (reach, limit, True)):
+            order = sources[np.argsort(value[sources], kind="stable")]
+            counts = np.searchsorted(value[order], generous(threshold), side="right")
+            ends = np.cumsum(counts)
+            t0 = 0
+            while t0 < len(targets):
+                done = ends[t0 - 1] if t0 else 0
+                t1 = max(t0 + 1, int(np.searchsorted(ends, done + PAIR_CHUNK, side="right")))
+                n = counts[t0:t1]
+                ti = np.repeat(np.arange(t0, t1), n)
+                a = order[np.arange(len(ti)) - np.repeat(ends[t0:t1] - n - done, n)]
+                t0 = t1
+                # each A once: from the first prefix where its floor is B's, from the second where it is its own
+                ok = (s.floor_out[a] > floor_in[ti]) == own_floor
+                ok &= cost[a] + np.maximum(floor_in[ti], s.floor_out[a]) <= limit[ti]
+                a, b = a[ok], targets[ti[ok]]
+                w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
+                w[a == b] = np.inf
+                self.exact_pairs += len(a)
+                self.work += WORK_PER_PAIR * len(a)
+                yield a, b, cost[a] + w

@@ -4,7 +4,7 @@ import logging
 import numpy as np
 import pytest
 
-from core.connect import connect_cost_matrix
+from core.connect import connect_cost_matrix, connect_cost_pairs
 from core.errors import Cancelled
 from core.fill import Filler, layered_shortest_path
 from core import transitions
@@ -75,6 +75,16 @@ def test_a_long_stage_read_on_every_core_gives_each_groups_least_join(monkeypatc
     edges = rng.permutation(sizes.sum())  # groups of gathered joins, as a step for some targets reads them
     direct = [min(cost[src[e]] + weight[e] for e in edges[a:a + n]) for a, n in zip(starts, sizes)]
     np.testing.assert_array_equal(least_per_group(cost, src, weight, starts, edges), direct)
+
+
+def test_many_exact_joins_computed_on_every_core_equal_the_definition(monkeypatch):
+    monkeypatch.setattr(transitions, "CORES", 3)
+    f = random_library(300, seed=6).features
+    rng = np.random.default_rng(6)
+    n = 3 * 8 * transitions.PAIRS_PER_BLOCK + 5  # enough to be split over the three
+    a, b = rng.integers(0, 300, n), rng.integers(0, 300, n)
+    direct = connect_cost_pairs(f.exit_dir[a], f.exit_rate[a], f.entry_dir[b], f.entry_rate[b])
+    np.testing.assert_allclose(transitions.FeatureCosts(f).pairs(a, b), direct, rtol=1e-6)
 
 
 def test_the_exact_joins_complete_the_steps_no_list_proves():
