@@ -298,29 +298,62 @@ class Filler:
         they are) breaks no rule there costs least takes that segment. ``left`` collects the
         (bar, segment) pairs mended away, which never return, so mending ends. False when no bar
         has such a segment."""
-        K = self.n_bars
         best = (np.inf, -1, -1)
         for q, m in found:
-            cost = self.node[q].astype(float)
-            if q > 0:
-                cost = cost + self.beta * self.graph.row(int(segments[q - 1]))
-            if q < K - 1:
-                cost = cost + self.beta * self.graph.column(int(segments[q + 1]))
-            cost[segments[max(0, q - self.repeat_window + 1):q + self.repeat_window]] = np.inf  # m among them
-            cost[[b for p, b in left if p == q]] = np.inf
-            for b in np.argsort(cost)[:MEND_CANDIDATES]:
-                if cost[b] >= best[0]:
+            banned = list(segments[max(0, q - self.repeat_window + 1):q + self.repeat_window])  # m among them
+            banned += [b for p, b in left if p == q]
+            for b, cost in self._cheapest_between(segments, q, banned):
+                if cost >= best[0]:
                     break
                 trial = segments.copy()
                 trial[q] = b
                 if not repeats_a_run_at(trial, q, source, self.repeat_run):
-                    best = (float(cost[b]), q, int(b))
+                    best = (cost, q, b)
                     break
         if not np.isfinite(best[0]):
             return False
         left.add((best[1], int(segments[best[1]])))
         segments[best[1]] = best[2]
         return True
+
+    def _cheapest_between(self, segments: np.ndarray, q: int, banned: list[int]):
+        """Yield (segment, cost) for bar ``q`` between its neighbours in ``segments``, cheapest
+        first, at most MEND_CANDIDATES: node cost plus the exact joins from the segment before and
+        into the one after. Exact joins are computed in order of a lower bound (a neighbour's
+        listed joins, its deep floor for the others) and only until the bound passes the next
+        cheapest, not for every segment."""
+        g, M = self.graph, self.node.shape[1]
+        ends = [(int(segments[q - 1]), g.succ, g.succ_cost, "out")] if q > 0 else []
+        ends += [(int(segments[q + 1]), g.pred, g.pred_cost, "in")] if q < self.n_bars - 1 else []
+        bound = self.node[q].astype(float)
+        for seg, listed, listed_cost, side in ends:
+            low = np.full(M, 0.0 if g.complete else float(listed_cost[seg, -1]) * (1 - 1e-6))  # float32 rounding
+            low[listed[seg]] = listed_cost[seg]
+            low[seg] = np.inf  # a segment never follows itself
+            bound += self.beta * low
+        bound[banned] = np.inf
+        order = np.argsort(bound, kind="stable")
+        known: list[tuple[float, int]] = []  # a heap of exact costs not yet yielded
+        done = given = 0
+        while given < MEND_CANDIDATES:
+            frontier = bound[order[done]] if done < M else np.inf
+            if known and known[0][0] <= frontier:
+                cost, b = heapq.heappop(known)
+                given += 1
+                yield b, cost
+                continue
+            if not np.isfinite(frontier):
+                return
+            batch = order[done:done + MEND_CANDIDATES]
+            batch = batch[np.isfinite(bound[batch])]
+            done += MEND_CANDIDATES
+            cost = self.node[q, batch].astype(float)
+            for seg, *_, side in ends:
+                pair = g.pair_costs(np.full(len(batch), seg), batch) if side == "out" else \
+                    g.pair_costs(batch, np.full(len(batch), seg))
+                cost += self.beta * np.where(batch == seg, np.inf, pair)
+            for c, b in zip(cost.tolist(), batch.tolist()):
+                heapq.heappush(known, (c, b))
 
     def _free_runs(self, pins: dict[int, int]) -> list[tuple[int, int, int | None, int | None]]:
         """(first bar, end bar, pinned segment before, after) of each run of free bars."""

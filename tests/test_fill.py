@@ -92,6 +92,31 @@ def test_a_run_through_a_bar_played_again_elsewhere_is_found_at_that_bar():
     assert not repeats_a_run_at(np.array([1, 2, 3, 2, 3]), 2, source, 3)  # 1-2-3 and 2-3 overlap, not twice
 
 
+@pytest.mark.parametrize("q", [0, 6, 11])
+def test_a_mended_bar_tries_the_segments_between_its_neighbours_cheapest_first(q):
+    """Exact joins only in order of their bound (short lists, so the floors matter), yet the
+    same order and costs as every join computed."""
+    from core.connect import connect_cost_matrix
+    from core.fill import MEND_CANDIDATES
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    lib = random_library(300, seed=12)
+    rng = np.random.default_rng(q)
+    f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=4, deep=8))
+    segments = rng.choice(300, 12, replace=False)
+    banned = [int(segments[q]), 7]
+    fe = lib.features
+    C = connect_cost_matrix(fe.exit_dir, fe.exit_rate, fe.entry_dir, fe.entry_rate).astype(float)
+    np.fill_diagonal(C, np.inf)
+    direct = f.node[q].astype(float)
+    direct += f.beta * C[segments[q - 1]] if q > 0 else 0
+    direct += f.beta * C[:, segments[q + 1]] if q < 11 else 0
+    direct[banned] = np.inf
+    tried = list(f._cheapest_between(segments, q, banned))
+    assert [b for b, _ in tried] == list(np.argsort(direct)[:MEND_CANDIDATES])
+    np.testing.assert_allclose([c for _, c in tried], np.sort(direct)[:MEND_CANDIDATES], rtol=1e-5)
+
+
 def test_total_cost_is_the_sum_of_the_reported_terms(demo_library):
     f = small_filler(demo_library)
     plan = f.solve({})
