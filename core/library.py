@@ -37,6 +37,7 @@ from .music.audio import SAMPLE_RATE, load_audio
 from .music.features import N_FEATURES, TZ_NAMES, beat_windows, song_frame_features, tzanetakis_features
 from .music.grid import BarGrid, grid_from_tempo, make_grid
 from .plan import Placement
+from .quality import library_foot_skating
 from .transitions import library_graph
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
@@ -144,6 +145,7 @@ class Library:
     source: str = ""
     build: dict = field(default_factory=dict)  # build_library's options, to rebuild from ``source``
     skipped: list[tuple[str, str]] = field(default_factory=list)  # (file, why) left out of the import
+    foot_skating: float | None = None  # ``core.quality.library_foot_skating``, measured once
 
     def __post_init__(self) -> None:
         self._by_id = {s.id: i for i, s in enumerate(self.segments)}
@@ -574,6 +576,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         raise LibraryError(f"{folder}: yields {len(segments)} bar segments; at least 2 are needed")
     lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder),
                   {"bpm": bpm, "mirror": mirror, "beats_per_bar": beats_per_bar}, sorted(skipped))
+    library_foot_skating(lib)  # the quality report's baseline, kept in the file
     if use_cache:
         save_library(cached, lib)
     # the joins do not depend on the song: computed (and cached) once, as part of the import
@@ -618,6 +621,7 @@ def save_library(path: str | os.PathLike, lib: Library) -> None:
                         "first_downbeat": d.grid.first_downbeat} for d in lib.dances],
             "segments": [[s.id, s.dance, s.bar, s.start, s.stop, s.duration] for s in lib.segments],
             "sim_scale": lib.features.sim_scale, "build": lib.build, "skipped": lib.skipped,
+            "foot_skating": lib.foot_skating,
             "music": [{"frames": 0 if d.music_frames is None else len(d.music_frames), "offset": d.music_offset,
                        "present": d.music_frames is not None} for d in lib.dances]}
     arrays = {k: v for k, v in lib.features.__dict__.items() if isinstance(v, np.ndarray)}
@@ -693,7 +697,17 @@ def _library_from(path: Path, arrays: dict, meta: dict) -> Library:
     features = SegmentFeatures(sim_scale=float(meta["sim_scale"]), **arrays)
     return Library(sk, {k: int(v) for k, v in meta["roles"].items()}, fps, dances, segments, features,
                    meta.get("source", str(path)), dict(meta.get("build") or {}),
-                   [tuple(item) for item in meta.get("skipped", [])])
+                   [tuple(item) for item in meta.get("skipped", [])], _optional_number(meta, "foot_skating"))
+
+
+def _optional_number(meta: dict, key: str) -> float | None:
+    """A number the header may lack (files written before it was kept)."""
+    value = meta.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ValueError(f"header field '{key}' is {value!r}, not a number")
+    return float(value)
 
 
 def _rebuild(path: Path, meta: dict, progress: Progress | None) -> Library:

@@ -45,8 +45,9 @@ def beat_metrics(kin_beats: np.ndarray, music_beats: np.ndarray, tolerance: floa
 def foot_skating(motion: Motion, roles: dict[str, int], per_frame: bool = False):
     """Mean horizontal foot speed in contact, scales/s (``per_frame``: the [T] curve, 0 without contact)."""
     scale = motion.skeleton.scale()
-    feet = joint_positions(motion)[:, [roles["left_foot"], roles["right_foot"]]]
-    toes = joint_positions(motion)[:, [roles["left_toe"], roles["right_toe"]]]
+    positions = joint_positions(motion)
+    feet = positions[:, [roles["left_foot"], roles["right_foot"]]]
+    toes = positions[:, [roles["left_toe"], roles["right_toe"]]]
     low = np.minimum(feet[..., 1], toes[..., 1])
     contact = low < low.min() + CONTACT_HEIGHT * scale
     speed = np.linalg.norm(np.gradient(feet[..., [0, 2]], axis=0), axis=-1) * motion.fps / scale
@@ -98,12 +99,11 @@ def evaluate(motion: Motion, roles: dict[str, int], music_beats: np.ndarray,
 
 
 def library_foot_skating(lib) -> float:
-    """Mean ``foot_skating`` of the library's own dances on its reference skeleton (kept on the library)."""
-    cached = getattr(lib, "_foot_skating", None)
-    if cached is None:
-        cached = float(np.mean([foot_skating(d.motion, lib.roles) for d in lib.dances]))
-        lib._foot_skating = cached
-    return cached
+    """Mean ``foot_skating`` of the library's own dances on its reference skeleton (kept on the
+    library, and in its file: the import measures it)."""
+    if lib.foot_skating is None:
+        lib.foot_skating = float(np.mean([foot_skating(d.motion, lib.roles) for d in lib.dances]))
+    return lib.foot_skating
 
 
 def foot_skating_baselines(lib, plan, duration: float) -> dict[str, float]:

@@ -61,7 +61,8 @@ def test_a_dance_shorter_than_a_bar_says_so(tmp_path, demo_library):
         build_library(tmp_path, bpm=120, use_cache=False)
 
 
-@pytest.mark.parametrize("damage", ["truncated", "foreign zip", "text", "header not an object", "missing array"])
+@pytest.mark.parametrize("damage", ["truncated", "foreign zip", "text", "header not an object", "missing array",
+                                    "foot skating not a number"])
 def test_a_damaged_library_file_is_a_clear_error(tmp_path, demo_library, damage):
     import zipfile
     from core.library import load_library, save_library
@@ -80,6 +81,10 @@ def test_a_damaged_library_file_is_a_clear_error(tmp_path, demo_library, damage)
             arrays = {k: data[k] for k in data.files}
         if damage == "header not an object":
             arrays["meta"] = np.frombuffer(b"[1, 2]", dtype=np.uint8)
+        elif damage == "foot skating not a number":
+            meta = json.loads(arrays["meta"].tobytes().decode())
+            meta["foot_skating"] = "fast"
+            arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
         else:
             del arrays["rotations"]
         with open(path, "wb") as fh:

@@ -208,3 +208,12 @@ def test_an_import_can_be_cancelled(tmp_path, demo_library, parallel_from, monke
     folder = small_folder(tmp_path, demo_library)
     with pytest.raises(Cancelled):
         build_library(folder, bpm=100, use_cache=False, cancelled=lambda: True)
+
+
+def test_a_library_keeps_the_foot_skating_its_import_measured(demo_library, tmp_path):
+    """The quality report's baseline (every dance's FK) is measured once, at import, not per report."""
+    from core.quality import foot_skating
+    each = [foot_skating(d.motion, demo_library.roles) for d in demo_library.dances]
+    assert demo_library.foot_skating == pytest.approx(np.mean(each)) and demo_library.foot_skating > 0
+    save_library(tmp_path / "lib.choreolib", demo_library)
+    assert load_library(tmp_path / "lib.choreolib").foot_skating == demo_library.foot_skating
