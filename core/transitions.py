@@ -198,12 +198,14 @@ class TransitionGraph:
             # a join cheaper than B's depth-th predecessor is in B's own list already
             extra = cost >= self.pred_cost[dst, depth - 1]
             src, dst, cost = src[extra], dst[extra], cost[extra]
-            order = np.argsort(dst, kind="stable")
+            # a stable sort by B; on 16-bit keys numpy sorts by radix, in linear time
+            order = np.argsort(dst.astype(np.uint16) if M <= 1 << 16 else dst, kind="stable")
             src, dst, cost = src[order], dst[order], cost[order]
+            counts = np.bincount(dst, minlength=M)
             starts = np.zeros(M + 1, np.int64)
-            np.cumsum(depth + np.bincount(dst, minlength=M), out=starts[1:])
+            np.cumsum(depth + counts, out=starts[1:])
             own = (starts[:-1, None] + np.arange(depth)).ravel()
-            rank = np.arange(len(dst)) - np.searchsorted(dst, dst)  # place within B's extra joins
+            rank = np.arange(len(dst)) - (np.cumsum(counts) - counts)[dst]  # place within B's extra joins
             at = starts[dst] + depth + rank
             all_src = np.empty(starts[-1], np.int32)
             all_cost = np.empty(starts[-1], np.float32)
