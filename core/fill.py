@@ -327,8 +327,9 @@ class Filler:
         ends += [(int(segments[q + 1]), g.pred, g.pred_cost, "in")] if q < self.n_bars - 1 else []
         bound = self.node[q].astype(float)
         for seg, listed, listed_cost, side in ends:
-            low = np.full(M, 0.0 if g.complete else float(listed_cost[seg, -1]) * (1 - 1e-6))  # float32 rounding
+            low = np.full(M, 0.0 if g.complete else float(listed_cost[seg, -1]))
             low[listed[seg]] = listed_cost[seg]
+            low *= 1 - 1e-6  # the lists' float32 costs and exact joins round differently
             low[seg] = np.inf  # a segment never follows itself
             bound += self.beta * low
         bound[banned] = np.inf

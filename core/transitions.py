@@ -67,10 +67,11 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
         e = slice(a, b) if edges is None else edges[a:b]
         return np.minimum.reduceat(cost[src[e]] + weight[e], starts[g0:g1] - a)
 
-    workers = CORES
-    if n < PARALLEL_JOINS or workers == 1:
+    if G == 0:
+        return np.empty(0, np.float32)
+    if n < PARALLEL_JOINS or CORES == 1:
         return part(0, G)
-    cuts = np.unique(np.searchsorted(starts, np.arange(1, workers) * (n / workers)))
+    cuts = np.unique(np.searchsorted(starts, np.arange(1, CORES) * (n / CORES)))
     bounds = [0, *(int(c) for c in cuts if 0 < c < G), G]
     return np.concatenate(list(step_pool().map(part, bounds[:-1], bounds[1:])))
 
