@@ -475,7 +475,9 @@ class LayerRelaxer:
             return a
         listed = self.second.joins_into(cost, b)
         # a hair above best: the bound's floors and the exact joins round differently in float32
-        found = [listed] + list(self._unexcluded(cost, np.array([b]), np.array([best * (1 + 1e-6) + 1e-30])))
+        found = [listed]
+        if not self.second.complete:
+            found += self._unexcluded(cost, np.array([b]), np.array([best * (1 + 1e-6) + 1e-30]))
         sources = np.concatenate([f[0] for f in found])
         values = np.concatenate([f[2] for f in found])
         return int(sources[np.argmin(values)])
@@ -493,7 +495,8 @@ class LayerRelaxer:
         floor_in = s.floor_in[targets]
         sources = np.flatnonzero(cost + np.maximum(s.floor_out, floor_in.min()) <= limit.max())
         reach = cost + s.floor_out
-        generous = lambda v: v + np.abs(v) * 1e-6 + 1e-30  # float32 rounding: the exact test decides
+        # float32 rounding: the prefixes reach a hair further, and the exact test below decides
+        generous = lambda v: np.where(np.isfinite(v), v + np.abs(v) * 1e-6 + 1e-30, v)
         for value, threshold, own_floor in ((cost, limit - floor_in, False), (reach, limit, True)):
             order = sources[np.argsort(value[sources], kind="stable")]
             counts = np.searchsorted(value[order], generous(threshold), side="right")
