@@ -130,17 +130,24 @@ def test_a_paused_studio_repaints_nothing_until_the_frame_to_show_changes(window
     assert paints.count == 1
 
 
-def test_the_looping_previews_rest_while_a_worker_computes(window, qtbot):
+def test_the_looping_previews_rest_while_a_worker_computes(window, qtbot, monkeypatch):
+    import time
     window.select_bar(2)
     qtbot.waitUntil(lambda: 2 in window.candidates_of, timeout=30000)
     paints = PaintCounter(window.grid.cells[0].view)
     qtbot.waitUntil(lambda: paints.count >= 3, timeout=5000)  # a preview plays
-    window.busy = True  # as while a model trains
+    compute_plan = window.project.compute_plan
+    monkeypatch.setattr(window.project, "compute_plan", lambda: (time.sleep(1.5), compute_plan())[1])  # a long Generate
+    qtbot.keyClick(window, Qt.Key_G)
+    qtbot.waitUntil(lambda: window.busy, timeout=5000)
     qtbot.wait(50)
     paints.count = 0
-    qtbot.wait(500)
-    window.busy = False
-    assert paints.count == 0
+    qtbot.wait(800)
+    assert window.busy and paints.count == 0
+    qtbot.waitUntil(lambda: not window.busy, timeout=30000)
+    qtbot.waitUntil(lambda: paints.count >= 3, timeout=5000)  # and play again after it
+    from app import tasks
+    qtbot.waitUntil(lambda: not tasks._running, timeout=30000)  # the quality report's worker too
 
 
 def test_grid_correction_updates_bars_and_refills(window, qtbot):
