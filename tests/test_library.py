@@ -217,3 +217,19 @@ def test_a_library_keeps_the_foot_skating_its_import_measured(demo_library, tmp_
     assert demo_library.foot_skating == pytest.approx(np.mean(each)) and demo_library.foot_skating > 0
     save_library(tmp_path / "lib.choreolib", demo_library)
     assert load_library(tmp_path / "lib.choreolib").foot_skating == demo_library.foot_skating
+
+
+def test_a_library_file_from_before_the_foot_skating_was_kept_loads_and_measures_it(demo_library, tmp_path):
+    from core.quality import library_foot_skating
+    path = tmp_path / "old.choreolib"
+    save_library(path, demo_library)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(arrays["meta"].tobytes().decode())
+    del meta["foot_skating"]
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+    old = load_library(path)
+    assert old.foot_skating is None
+    assert library_foot_skating(old) == pytest.approx(demo_library.foot_skating)
