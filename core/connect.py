@@ -90,7 +90,8 @@ def connect_cost_matrix_units(X: np.ndarray, RA: np.ndarray, E: np.ndarray, RB: 
 def connect_cost_pairs(exit_dir: np.ndarray, exit_rate: np.ndarray, entry_dir: np.ndarray,
                        entry_rate: np.ndarray) -> np.ndarray:
     """C_connect [n] of n pairs: from pose i (arrays [n, L, 3] at its last frame) to pose i of the
-    entry arrays (at its first frame), by the definition term by term."""
+    entry arrays (at its first frame), from each pair's own gap e - x (no expansion into matrix
+    products, so no cancellation to guard against)."""
     return connect_cost_units(unit_vectors(exit_dir), unit_vectors(exit_rate), unit_vectors(entry_dir), unit_vectors(entry_rate))
 
 
