@@ -42,6 +42,10 @@ DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twi
 # the exact search under the repetition rule may spend about this much work, in the units of
 # ``LayerRelaxer.work`` (about 0.1 s on this machine at any library size)
 REPEAT_SEARCH_WORK = 4e7
+# a bounded run's threshold: a feasible path's cost and this share of it, so that the repetition
+# search's branches (second-best paths) are mostly found exact under it too
+BOUND_MARGIN = 2e-3
+BOUND_AFTER_STEPS = 3  # layer steps measured before the filler decides whether bounding pays
 
 
 def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
@@ -92,6 +96,8 @@ class Filler:
         library's own (cached) when not given: the costly part, reused across songs
     allowed : [M] bool, segments that may fill free bars (e.g. a tag filter); pins are exempt
     repeat_window, repeat_run : the repetition rule (see ``repetition_violation``); 0 switches a part off
+    bounded : whether runs are solved with bounded tables (``RunTables``): None decides as the
+        steps go (``bounds_pay``); the optimum is the same either way, only its cost differs
     """
 
     lib: Library
@@ -103,6 +109,7 @@ class Filler:
     allowed: np.ndarray | None = None
     repeat_window: int = DEFAULT_REPEAT_WINDOW
     repeat_run: int = DEFAULT_REPEAT_RUN
+    bounded: bool | None = None
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _forward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (a, left) -> rows of RunTables.arrive
     _backward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (b, right) -> rows of RunTables.leave
@@ -173,6 +180,11 @@ class Filler:
         through = tables.through(bar)
         m = int(np.argmin(through))
         best = float(through[m])
+        if tables.bounded and best > tables.threshold:  # float rounding only: the greedy path is feasible
+            tables = tables.with_threshold(np.inf).extended(self, bar, bar)
+            through = tables.through(bar)
+            m = int(np.argmin(through))
+            best = float(through[m])
         if not np.isfinite(best):
             raise LibraryError(f"no admissible sequence of segments fills bars {a}-{b - 1} between their pins")
         path = tables.path_through(self, bar, m).tolist()
@@ -260,10 +272,8 @@ class Filler:
                     continue
                 seen.add(key_of(child))
                 run = run_of[q]
-                through = tables[run].through(q)
-                best_run = float(through.min())
-                through[m] = np.inf
-                branch = float(through.min())
+                tables[run] = tables[run].exact_avoiding(self, q, m, *spans[run])
+                best_run, branch = tables[run].through_avoiding(q, m)
                 if not np.isfinite(branch):
                     continue  # no admissible sequence with these bans
                 children.append((cost + branch - best_run, len(seen), child, (segments, run, q, m), tables, ((q, m),)))
@@ -383,6 +393,17 @@ class Filler:
         while sum(len(rows) for st in stores for rows in st.values()) > budget and any(stores):
             max(stores, key=lambda st: sum(len(rows) for rows in st.values())).popitem(last=False)
 
+    def bounds_pay(self) -> bool:
+        """Whether exact tables should become bounded from the next step on: as ``bounded`` says,
+        else once BOUND_AFTER_STEPS steps have spent more in their deep stages than in their
+        first lists (bounding costs about one more reading of those per step, and saves most
+        of the deep stages' work)."""
+        if self.bounded is not None:
+            return self.bounded
+        steps = [r for r in (self.relaxer, self._reverse) if r is not None]
+        deep = sum(r.deep_work for r in steps)
+        return sum(r.layers for r in steps) >= BOUND_AFTER_STEPS and deep > sum(r.work for r in steps) - deep
+
     def reverse_relaxer(self) -> LayerRelaxer:
         """The layer step over the reversed graph (the backward passes of the repetition search)."""
         if self._reverse is None:
@@ -438,14 +459,25 @@ class RunTables:
         B at bar i, before its node cost (valid for i < len(arrive))
     leave : rows [M] from the run's last bar back, leave[j] the least cost of the rest of the
         run after bar n - 1 - j from segment B
-    Rows are appended, never changed, so the lists can be the filler's kept rows. Paths are
-    recovered one bar at a time by the layer steps (``LayerRelaxer.predecessor``).
+    threshold : None while every row is exact. Where exact rows cost much (libraries whose joins
+        are all about as good, so the layer step's bounds prove little), the tables become
+        bounded: a feasible path's cost plus a margin is the threshold, and a later row is
+        computed only for the segments whose path through them can cost no more
+        (``LayerRelaxer.relax`` with ``within``), from lower bounds on the rest of the run
+        (``LayerRelaxer.lower`` rows, ``ahead`` and ``behind``). A bounded ``through`` is exact
+        wherever it is at most the threshold and above it elsewhere. inf: exact, never bounded.
+    Rows are appended, never changed, so the lists can be the filler's kept rows (exact rows
+    only: bounded tables take copies). Paths are recovered one bar at a time by the layer steps
+    (``LayerRelaxer.predecessor``).
     """
 
     first: int
     nodes: list[np.ndarray]
     arrive: list[np.ndarray]
     leave: list[np.ndarray]
+    threshold: float | None = None
+    ahead: dict[int, np.ndarray] = field(default_factory=dict, repr=False)  # lower bounds on leave_at(i)
+    behind: dict[int, np.ndarray] = field(default_factory=dict, repr=False)  # lower bounds on arrive[i]
 
     @property
     def forward_to(self) -> int:
@@ -454,6 +486,10 @@ class RunTables:
     @property
     def backward_from(self) -> int:
         return len(self.nodes) - min(len(self.leave), len(self.nodes))
+
+    @property
+    def bounded(self) -> bool:
+        return self.threshold is not None and np.isfinite(self.threshold)
 
     def forward(self, i: int) -> np.ndarray:
         """[M] least cost of the run's bars up to and including bar i, ending in each segment."""
@@ -465,7 +501,8 @@ class RunTables:
 
     def with_bans(self, bans: list[tuple[int, int]]) -> "RunTables":
         """Tables with (bar, segment) ``bans`` added: a ban at bar i changes arrive only after i and
-        leave only before it, so the rows kept are those up to the first ban and from the last."""
+        leave only before it, so the rows kept are those up to the first ban and from the last.
+        A ban only makes paths dearer, so bounded tables keep their threshold and lower bounds."""
         if not bans:
             return self
         nodes = list(self.nodes)
@@ -474,26 +511,103 @@ class RunTables:
             nodes[i] = nodes[i].copy()
             nodes[i][m] = np.inf
         bars = [q - self.first for q, _ in bans]
-        return RunTables(self.first, nodes, self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)])
+        return RunTables(self.first, nodes, self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)],
+                         self.threshold, dict(self.ahead), dict(self.behind))
+
+    def with_threshold(self, threshold: float) -> "RunTables":
+        """The same run bounded by another threshold (inf: exact), from its first rows again."""
+        return RunTables(self.first, self.nodes, self.arrive[:1], self.leave[:1], threshold, dict(self.ahead),
+                         dict(self.behind))
 
     def steps_to(self, lo: int, hi: int) -> int:
         """The layer steps ``extended(filler, lo, hi)`` takes."""
         return max(0, hi - self.first - self.forward_to) + max(0, self.backward_from - (lo - self.first))
 
     def extended(self, filler: "Filler", lo: int, hi: int) -> "RunTables":
-        """The tables filled for paths through bars lo..hi (forward through hi, backward through lo)."""
+        """The tables filled for paths through bars lo..hi (forward through hi, backward through lo);
+        exact tables become bounded on the way when ``filler.bounds_pay``."""
         a = self.first
+        forward, backward = filler.relaxer, filler.reverse_relaxer()
         for i in range(self.forward_to + 1, hi - a + 1):
-            self.arrive.append(filler.relaxer.relax(self.forward(i - 1), needed=np.isfinite(self.nodes[i])))
+            if self.threshold is None and filler.bounds_pay():
+                self._bound(filler, i - 1, +1)
+            within = self.threshold - self.nodes[i] - self._lower_leave(backward, i) if self.bounded else None
+            self.arrive.append(forward.relax(self.forward(i - 1), needed=np.isfinite(self.nodes[i]), within=within))
         for i in range(self.backward_from - 1, lo - a - 1, -1):
-            self.leave.append(filler.reverse_relaxer().relax(self.nodes[i + 1] + self.leave_at(i + 1),
-                                                             needed=np.isfinite(self.nodes[i])))
+            if self.threshold is None and filler.bounds_pay():
+                self._bound(filler, i + 1, -1)
+            within = self.threshold - self.nodes[i] - self._lower_arrive(forward, i) if self.bounded else None
+            self.leave.append(backward.relax(self.nodes[i + 1] + self.leave_at(i + 1),
+                                             needed=np.isfinite(self.nodes[i]), within=within))
         return self
+
+    def _lower_leave(self, backward: LayerRelaxer, i: int) -> np.ndarray:
+        """A lower bound on leave_at(i): the row itself where computed (a bounded row is above the
+        true one only where the path through it passes the threshold), else ``lower`` steps back
+        from the last computed row."""
+        if i >= self.backward_from:
+            return self.leave_at(i)
+        j = next((p for p in range(i, self.backward_from) if p in self.ahead), self.backward_from)
+        row = self.ahead[j] if j in self.ahead else self.leave_at(j)
+        for p in range(j - 1, i - 1, -1):
+            row = self.ahead[p] = backward.lower(self.nodes[p + 1] + row)
+        return row
+
+    def _lower_arrive(self, forward: LayerRelaxer, i: int) -> np.ndarray:
+        """A lower bound on arrive[i], as ``_lower_leave`` from the other end."""
+        if i <= self.forward_to:
+            return self.arrive[i]
+        j = next((p for p in range(i, self.forward_to, -1) if p in self.behind), self.forward_to)
+        row = self.behind[j] if j in self.behind else self.arrive[j]
+        for p in range(j + 1, i + 1):
+            row = self.behind[p] = forward.lower(row + self.nodes[p - 1])
+        return row
+
+    def _bound(self, filler: "Filler", i: int, direction: int) -> None:
+        """Bound the tables from bar i on (its row exact) in ``direction`` (+1 forward, -1 backward).
+        The threshold is the least cost of a path that, past bar i, takes only the joins the first
+        lists hold (an upper bound on the optimum, computed with the lower bounds in one pass),
+        plus BOUND_MARGIN of it."""
+        self.arrive, self.leave = list(self.arrive), list(self.leave)  # the kept rows stay exact
+        if direction > 0:
+            step, rows, known = filler.reverse_relaxer(), self.ahead, self.backward_from
+            bars = range(known - 1, i - 1, -1)  # rows of leave_at(p), each from bar p + 1
+            exact, nodes = self.leave_at(known) if known > i else None, [self.nodes[p + 1] for p in bars]
+        else:
+            step, rows, known = filler.relaxer, self.behind, self.forward_to
+            bars = range(known + 1, i + 1)  # rows of arrive[p], each from bar p - 1
+            exact, nodes = self.arrive[known] if known < i else None, [self.nodes[p - 1] for p in bars]
+        low = high = exact
+        for p, node in zip(bars, nodes):
+            rows[p], high = step.lower(node + low), step.listed(node + high)
+            low = rows[p]
+        rest = (self.leave_at(i) if direction > 0 else self.arrive[i]) if high is None else high
+        cost = float(np.min(self.nodes[i] + (self.arrive[i] if direction > 0 else self.leave_at(i)) + rest))
+        self.threshold = cost + BOUND_MARGIN * abs(cost) if np.isfinite(cost) else np.inf
 
     def through(self, bar: int) -> np.ndarray:
         """[M] least cost of the whole run with each segment at ``bar`` (extended through it)."""
         i = bar - self.first
         return self.forward(i) + self.leave_at(i)
+
+    def through_avoiding(self, bar: int, segment: int) -> tuple[float, float]:
+        """The run's least cost, and its least without ``segment`` at ``bar``."""
+        through = self.through(bar)
+        best = float(through.min())
+        through[segment] = np.inf
+        return best, float(through.min())
+
+    def exact_avoiding(self, filler: "Filler", bar: int, segment: int, lo: int, hi: int) -> "RunTables":
+        """Tables whose ``through_avoiding(bar, segment)`` is exact, extended through lo..hi: these,
+        or the run again under wider thresholds (bounded tables know a path dearer than their
+        threshold only as dearer), exact at last."""
+        tables = self
+        best, branch = tables.through_avoiding(bar, segment)
+        while tables.bounded and branch > tables.threshold:
+            gap = max(4 * (tables.threshold - best), 1e-3 * abs(best))  # 4x wider each time, or 0.1 % of it
+            tables = tables.with_threshold(best + gap if gap < abs(best) else np.inf).extended(filler, lo, hi)
+            best, branch = tables.through_avoiding(bar, segment)
+        return tables
 
     def path_through(self, filler: "Filler", bar: int, segment: int) -> np.ndarray:
         """[n] the run's cheapest path with ``segment`` at ``bar`` (the tables extended through it)."""
@@ -511,10 +625,11 @@ class RunTables:
     def best_avoiding(self, filler: "Filler", bar: int, segment: int) -> np.ndarray | None:
         """The run's cheapest path that does not put ``segment`` on ``bar`` (None if there is none;
         the tables must be ``extended`` through ``bar``)."""
-        through = self.through(bar)
+        tables = self.exact_avoiding(filler, bar, segment, bar, bar)
+        through = tables.through(bar)
         through[segment] = np.inf
         b = int(np.argmin(through))
-        return self.path_through(filler, bar, b) if np.isfinite(through[b]) else None
+        return tables.path_through(filler, bar, b) if np.isfinite(through[b]) else None
 
 
 def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,

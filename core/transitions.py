@@ -364,6 +364,7 @@ class ListedJoins:
         self.complete = depth >= M - 1
         floor_in = (beta * graph.pred_cost[:, depth - 1]).astype(np.float32)
         self.floor_out = (beta * graph.succ_cost[:, depth - 1]).astype(np.float32)
+        self.least_in = (beta * graph.pred_cost[:, 0]).astype(np.float32)  # no join into B is cheaper
         self.floor_in = np.full(M, np.inf, np.float32) if self.complete else floor_in
         self.by_floor_out = np.argsort(self.floor_out, kind="stable")
         self.floor_out_sorted = self.floor_out[self.by_floor_out]
@@ -417,7 +418,13 @@ class LayerRelaxer:
     ``fallbacks`` count the (layer, B) steps that needed the second and the third
     stage, ``exact_pairs`` the joins the third evaluated; ``layers`` and
     ``fallback_layers`` the steps and those with any third stage; ``work`` all of
-    it in first-stage joins read (WORK_PER_STEP and the like).
+    it in first-stage joins read (WORK_PER_STEP and the like), ``deep_work`` the part of it
+    the second and third stages did.
+
+    With ``within`` a step computes only what a bounded search needs (``core.fill``): B
+    whose least cost is provably above within[B] come back as inf, and only B at or
+    under it are made exact. ``lower(cost)`` is a lower bound on every entry of the step
+    from one reading of the first lists (the bounds that such a search prunes with).
     """
 
     graph: TransitionGraph
@@ -428,6 +435,7 @@ class LayerRelaxer:
     layers: int = 0
     fallback_layers: int = 0
     work: float = 0.0
+    deep_work: float = 0.0
 
     def __post_init__(self) -> None:
         g = self.graph
@@ -438,32 +446,80 @@ class LayerRelaxer:
     def n_edges(self) -> int:
         return len(self.first.src)
 
-    def relax(self, cost: np.ndarray, needed: np.ndarray | None = None) -> np.ndarray:
+    def relax(self, cost: np.ndarray, needed: np.ndarray | None = None,
+              within: np.ndarray | None = None) -> np.ndarray:
         """best [M] = min_A cost[A] + w(A, B) for the layer costs ``cost`` [M]; with ``needed`` [M]
         bool, only those entries are exact (the others are the listed minimum, an upper bound: e.g.
-        segments the next bar cannot use). ``predecessor`` recovers the minimising A of one B."""
+        segments the next bar cannot use); with ``within`` [M], entries provably above it are inf
+        and only those at or under it exact. ``predecessor`` recovers the minimising A of one B."""
         cost = np.asarray(cost, np.float32)
-        best = self.first.minimum(cost)
+        first = self.first
         self.layers += 1
-        self.work += WORK_PER_STEP + len(self.first.src)
-        if self.first.complete:
-            return best
-        unproved = best > self.first.bound(cost)
-        open_ = np.flatnonzero(unproved if needed is None else unproved & needed)
+        if within is None:
+            best = first.minimum(cost)
+            self.work += WORK_PER_STEP + len(first.src)
+            if first.complete:
+                return best
+            open_ = np.flatnonzero(best > first.bound(cost) if needed is None else (best > first.bound(cost)) & needed)
+        else:
+            # no join into B is cheaper than its cheapest: most B of a bounded search are not read at all
+            targets = np.flatnonzero(np.min(cost) + first.least_in <= within)
+            if needed is not None:
+                targets = targets[needed[targets]]
+            best = np.full(len(cost), np.inf, np.float32)
+            best[targets] = first.minimum(cost, targets)
+            self.work += WORK_PER_STEP + int((first.starts[targets + 1] - first.starts[targets]).sum())
+            if first.complete:
+                best[targets[best[targets] > within[targets]]] = np.inf
+                return best
+            open_ = self._within(best, first.bound(cost, targets), targets, within)
         if not len(open_):
             return best
         self.deep += len(open_)
-        self.work += WORK_PER_DEEP_JOIN * int((self.second.starts[open_ + 1] - self.second.starts[open_]).sum())
+        read = WORK_PER_DEEP_JOIN * int((self.second.starts[open_ + 1] - self.second.starts[open_]).sum())
+        self.work += read
+        self.deep_work += read
         best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_))
         if self.second.complete:
             return best
-        open_ = open_[best[open_] > self.second.bound(cost, open_)]
+        bound = self.second.bound(cost, open_)
+        open_ = open_[best[open_] > bound] if within is None else self._within(best, bound, open_, within)
         if len(open_):
             self.fallbacks += len(open_)
             self.fallback_layers += 1
-            for a, b, value in self._unexcluded(cost, open_, best[open_]):
+            work = self.work
+            limit = best[open_] if within is None else np.minimum(best[open_], within[open_])
+            for a, b, value in self._unexcluded(cost, open_, limit):
                 np.minimum.at(best, b, value)
+            self.deep_work += self.work - work
+            if within is not None:
+                best[open_[best[open_] > within[open_]]] = np.inf
         return best
+
+    @staticmethod
+    def _within(best: np.ndarray, bound: np.ndarray, targets: np.ndarray, within: np.ndarray) -> np.ndarray:
+        """The ``targets`` a stage leaves open under ``within``: those whose lower bound (the listed
+        minimum or the bound over the rest) passes within become inf, the rest stay open where the
+        listed minimum is above the bound."""
+        listed = best[targets]
+        beyond = np.minimum(listed, bound) > within[targets]
+        best[targets[beyond]] = np.inf
+        return targets[~beyond & (listed > bound)]
+
+    def listed(self, cost: np.ndarray) -> np.ndarray:
+        """[M] an upper bound on ``relax(cost)``: the least over B's first listed joins alone."""
+        self.work += WORK_PER_STEP + len(self.first.src)
+        return self.first.minimum(np.asarray(cost, np.float32))
+
+    def lower(self, cost: np.ndarray) -> np.ndarray:
+        """[M] a lower bound on ``relax(cost)``: the least over B's first listed joins and the
+        first lists' bound over the rest (one reading of the first lists, no exact join)."""
+        cost = np.asarray(cost, np.float32)
+        low = self.first.minimum(cost)
+        self.work += WORK_PER_STEP + len(self.first.src)
+        if not self.first.complete:
+            np.minimum(low, self.first.bound(cost), out=low)
+        return low
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
         """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first

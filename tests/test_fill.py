@@ -17,44 +17,63 @@ def first_segments(lib, n):
     return Library(lib.skeleton, lib.roles, lib.fps, lib.dances, lib.segments[:n], few)
 
 
-def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5, window=1, run=0, connect=None):
+def small_filler(lib, n_segments=7, n_bars=4, seed=0, beta=0.5, window=1, run=0, connect=None, bounded=None):
     """A filler over the first segments of a library, for brute force (repetition rule off by default);
     ``connect`` sets C_connect by hand."""
     rng = np.random.default_rng(seed)
     few = first_segments(lib, n_segments)
     graph = None if connect is None else graph_from_matrix(connect)
     return Filler(few, rng.random(n_bars), np.full(n_bars, float(np.median(lib.features.duration))), beta=beta,
-                  graph=graph, repeat_window=window, repeat_run=run)
+                  graph=graph, repeat_window=window, repeat_run=run, bounded=bounded)
 
 
+@pytest.mark.parametrize("bounded", [False, True])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("pins", [{}, {1: 3}, {0: 2, 3: 2}, {1: 4, 2: 5}])
-def test_fill_is_as_cheap_as_brute_force(demo_library, seed, pins):
-    f = small_filler(demo_library, seed=seed)
+def test_fill_is_as_cheap_as_brute_force(demo_library, seed, pins, bounded):
+    f = small_filler(demo_library, seed=seed, bounded=bounded)
     plan = f.solve(pins)
     assert plan.total_cost == pytest.approx(brute_force(f, pins), rel=1e-5)
     assert all(plan.choices[q].segment == m and plan.choices[q].pinned for q, m in pins.items())
 
 
-def looping_filler(lib, seed, window, run):
+def looping_filler(lib, seed, window, run, bounded=None):
     """A small filler whose cheapest path would loop: segments 0 and 1 join almost for free."""
     rng = np.random.default_rng(seed)
     connect = rng.uniform(0.5, 2.0, (6, 6)).astype(np.float32)
     connect[0, 1] = connect[1, 0] = 0.01
-    return small_filler(lib, n_segments=6, n_bars=6, seed=seed, window=window, run=run, connect=connect)
+    return small_filler(lib, n_segments=6, n_bars=6, seed=seed, window=window, run=run, connect=connect,
+                        bounded=bounded)
 
 
+@pytest.mark.parametrize("bounded", [False, True])
 @pytest.mark.parametrize("seed", range(5))
-def test_the_repetition_rule_is_kept_at_the_constrained_optimum(demo_library, seed):
+def test_the_repetition_rule_is_kept_at_the_constrained_optimum(demo_library, seed, bounded):
     from core.fill import repetition_violation
     source = small_filler(demo_library)._source_order()
     loose = looping_filler(demo_library, seed, window=1, run=0).solve({})
     assert repetition_violation(loose.segments, set(), source, 3, 0) is not None  # the rule has work to do
-    f = looping_filler(demo_library, seed, window=3, run=0)
+    f = looping_filler(demo_library, seed, window=3, run=0, bounded=bounded)
     plan = f.solve({})
     assert repetition_violation(plan.segments, set(), source, 3, 0) is None
     assert plan.total_cost == pytest.approx(brute_force(f, {}), rel=1e-6)  # the best-first search is exact
     assert plan.mended == 0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_branch_dearer_than_its_runs_threshold_is_found_exact_under_a_wider_one(demo_library, seed, monkeypatch):
+    """With no margin, a bounded run's threshold is its own optimum (when the first lists hold
+    it), so every branch of the repetition search is dearer: each is solved again under wider
+    thresholds, and the search still ends at the constrained optimum."""
+    import core.fill
+    from core.fill import RunTables
+    monkeypatch.setattr(core.fill, "BOUND_MARGIN", 0.0)
+    widened = []
+    with_threshold = RunTables.with_threshold
+    monkeypatch.setattr(RunTables, "with_threshold", lambda self, t: widened.append(t) or with_threshold(self, t))
+    f = looping_filler(demo_library, seed, window=3, run=0, bounded=True)
+    assert f.solve({}).total_cost == pytest.approx(brute_force(f, {}), rel=1e-6)
+    assert widened
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -193,12 +212,13 @@ def test_music_cost_is_equation_7(demo_library):
     assert f.music[1, m] == pytest.approx(abs(0.9 - demo_library.features.climax[m]))
 
 
-def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban():
+@pytest.mark.parametrize("bounded", [False, True])
+def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban(bounded):
     from core.transitions import build_graph
     from resources.synthetic_library import random_library
     lib = random_library(200, seed=11)
     rng = np.random.default_rng(12)
-    f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=6, deep=12))
+    f = Filler(lib, rng.random(12), np.full(12, 2.0), graph=build_graph(lib.features, k=6, deep=12), bounded=bounded)
     path, _ = f._solve_run(0, 7, None, 3, {})
     tables = f._new_tables(0, 7, None, 3, {}).extended(f, 0, 6)
     for q in (0, 3, 6):

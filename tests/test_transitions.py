@@ -134,14 +134,39 @@ def test_the_bound_proves_most_steps_when_joins_are_sharp():
     assert relaxer.fallbacks < 0.05 * 500
 
 
+def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above():
+    f = random_library(250, seed=3).features
+    relaxer = LayerRelaxer(build_graph(f, k=3, deep=6), beta=0.5)
+    rng = np.random.default_rng(4)
+    cost = (rng.random(250) * 3).astype(np.float32)
+    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
+    within = (exact + rng.normal(0, 0.05, 250)).astype(np.float32)  # half the limits just under the minimum
+    best = relaxer.relax(cost, within=within)
+    finite = np.isfinite(best)
+    np.testing.assert_allclose(best[finite], exact[finite], rtol=1e-6)  # what it gives is exact
+    assert finite[exact <= within * (1 - 1e-6)].all()  # and it gives all it must
+    assert 0.3 < finite.mean() < 0.8
+
+
+def test_the_lower_and_listed_steps_bracket_the_exact_one():
+    f = random_library(300, seed=8).features
+    relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
+    cost = (np.random.default_rng(1).random(300) * 2).astype(np.float32)
+    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
+    low, high = relaxer.lower(cost), relaxer.listed(cost)
+    assert (low <= exact * (1 + 1e-6)).all() and (high >= exact * (1 - 1e-6)).all()
+    assert (low < exact * (1 - 1e-3)).any() and (high > exact * (1 + 1e-3)).any()  # neither is the step itself
+
+
+@pytest.mark.parametrize("bounded", [False, True])
 @pytest.mark.parametrize("structured", [True, False])
 @pytest.mark.parametrize("pins", [{}, {0: 7, 20: 3}, {11: 40}])
-def test_the_sparse_fill_finds_the_dense_programmes_cost(structured, pins):
+def test_the_sparse_fill_finds_the_dense_programmes_cost(structured, pins, bounded):
     lib = random_library(600, seed=5, structured=structured)
     K = 30
     rng = np.random.default_rng(6)
     f = Filler(lib, rng.random(K), np.full(K, 2.0), graph=build_graph(lib.features, k=12, deep=24),
-               repeat_window=1, repeat_run=0)
+               repeat_window=1, repeat_run=0, bounded=bounded)
     plan = f.solve(pins)
     W = (f.beta * dense(lib.features)).astype(np.float32)
     node = [f.node[q].copy() for q in range(K)]
@@ -154,12 +179,13 @@ def test_the_sparse_fill_finds_the_dense_programmes_cost(structured, pins):
     assert all(plan.segments[q] == m for q, m in pins.items())
 
 
-def test_the_sparse_fill_finds_the_dense_programmes_cost_on_a_real_library(demo_library):
+@pytest.mark.parametrize("bounded", [False, True])
+def test_the_sparse_fill_finds_the_dense_programmes_cost_on_a_real_library(demo_library, bounded):
     K = 24
     rng = np.random.default_rng(7)
     d = float(np.median(demo_library.features.duration))
     f = Filler(demo_library, rng.random(K), np.full(K, d), graph=build_graph(demo_library.features, k=4, deep=8),
-               repeat_window=1, repeat_run=0)
+               repeat_window=1, repeat_run=0, bounded=bounded)
     plan = f.solve({5: 10})
     W = (f.beta * dense(demo_library.features)).astype(np.float32)
     node = [f.node[q] for q in range(K)]
