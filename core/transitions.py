@@ -440,7 +440,14 @@ class LayerRelaxer:
     def __post_init__(self) -> None:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
-        self.second = ListedJoins(g, g.pred.shape[1], self.beta, read=g.k)
+        self._second: ListedJoins | None = None
+
+    @property
+    def second(self) -> ListedJoins:
+        """The deep lists as the second stage reads them, made when a step first needs them."""
+        if self._second is None:
+            self._second = ListedJoins(self.graph, self.graph.pred.shape[1], self.beta, read=self.graph.k)
+        return self._second
 
     @property
     def n_edges(self) -> int:

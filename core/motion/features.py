@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
-from scipy.signal import find_peaks
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -99,5 +98,6 @@ def kinematic_beats(positions: np.ndarray, fps: float, scale: float, smooth: flo
     """
     speed = mean_speed(positions, fps, scale, smooth)
     depth = prominence * max(float(np.percentile(speed, 95)), 1e-9)
+    from scipy.signal import find_peaks  # here: importing scipy.signal takes a second
     frames, _ = find_peaks(-speed, distance=max(1, int(round(spacing * fps))), prominence=depth)
     return frames
