@@ -42,9 +42,11 @@ def load_arrays(kind: str, key: str) -> dict[str, np.ndarray] | None:
         return None
 
 
-def save_arrays(kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
+def save_arrays(kind: str, key: str, arrays: dict[str, np.ndarray], compress: bool = True) -> None:
+    """Store arrays under (kind, key); ``compress=False`` for large ones read on every run
+    (inflating them would cost more than reading them; ``load_arrays`` reads either)."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    (np.savez_compressed if compress else np.savez)(buf, **arrays)
     try:
         atomic_write_bytes(cache_dir() / kind / f"{key}.npz", buf.getvalue())
     except OSError:

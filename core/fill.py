@@ -44,7 +44,7 @@ DEFAULT_REPEAT_RUN = 3  # no run of this many consecutive source bars played twi
 REPEAT_SEARCH_WORK = 4e7
 # a bounded run's threshold: a feasible path's cost and this share of it, so that the repetition
 # search's branches (second-best paths) are mostly found exact under it too
-BOUND_MARGIN = 2e-3
+BOUND_MARGIN = 1e-4
 BOUND_AFTER_STEPS = 3  # layer steps measured before the filler decides whether bounding pays
 
 

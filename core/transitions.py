@@ -38,6 +38,7 @@ from .errors import Cancelled
 from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
+GROUPED_VERSION = 1  # of the cached grouping of listed joins by target (``TransitionGraph.in_edges``)
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 PAIRS_PER_BLOCK = 2048  # exact joins computed at a time
@@ -174,6 +175,7 @@ class TransitionGraph:
     k: int
     costs: FeatureCosts | MatrixCosts | ReversedCosts = field(repr=False)
     complete: bool = False
+    key: str | None = None  # its key in the content-keyed cache, which then keeps its grouped joins too
     _in_edges: dict = field(default_factory=dict, repr=False, compare=False)  # derived structures, made once
 
     @property
@@ -183,37 +185,64 @@ class TransitionGraph:
     def reversed(self) -> "TransitionGraph":
         """The graph of every join run backwards (successors become predecessors); made once."""
         if "reversed" not in self._in_edges:
-            self._in_edges["reversed"] = TransitionGraph(self.pred, self.pred_cost, self.succ, self.succ_cost,
-                                                         self.k, ReversedCosts(self.costs), self.complete)
+            self._in_edges["reversed"] = TransitionGraph(
+                self.pred, self.pred_cost, self.succ, self.succ_cost, self.k, ReversedCosts(self.costs),
+                self.complete, None if self.key is None else f"{self.key}-reversed")
         return self._in_edges["reversed"]
 
-    def in_edges(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def in_edges(self, depth: int, read: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joins listed at ``depth`` grouped by the segment they enter: src [E], starts [M + 1]
         (B's joins are src[starts[B]:starts[B + 1]]: its own list, then the A listing B that
-        B's list lacks) and C_connect [E]. Made once."""
-        cached = self._in_edges.get(depth)
-        if cached is None:
-            M = self.n_segments
-            src = np.repeat(np.arange(M, dtype=np.int32), depth)
-            dst, cost = self.succ[:, :depth].ravel(), self.succ_cost[:, :depth].ravel()
-            # a join cheaper than B's depth-th predecessor is in B's own list already
-            extra = cost >= self.pred_cost[dst, depth - 1]
-            src, dst, cost = src[extra], dst[extra], cost[extra]
-            # a stable sort by B; on 16-bit keys numpy sorts by radix, in linear time
-            order = np.argsort(dst.astype(np.uint16) if M <= 1 << 16 else dst, kind="stable")
-            src, dst, cost = src[order], dst[order], cost[order]
-            counts = np.bincount(dst, minlength=M)
-            starts = np.zeros(M + 1, np.int64)
-            np.cumsum(depth + counts, out=starts[1:])
-            own = (starts[:-1, None] + np.arange(depth)).ravel()
-            rank = np.arange(len(dst)) - (np.cumsum(counts) - counts)[dst]  # place within B's extra joins
-            at = starts[dst] + depth + rank
-            all_src = np.empty(starts[-1], np.int32)
-            all_cost = np.empty(starts[-1], np.float32)
-            all_src[own], all_cost[own] = self.pred[:, :depth].ravel(), self.pred_cost[:, :depth].ravel()
-            all_src[at], all_cost[at] = src, cost
-            cached = self._in_edges[depth] = (all_src, starts, all_cost)
+        B's list lacks) and C_connect [E]; with ``read``, less the joins listed at that
+        shallower depth. Made once, and kept in the cache with a cached graph (grouping
+        millions of joins takes longer than reading them)."""
+        cached = self._in_edges.get((depth, read))
+        if cached is not None:
+            return cached
+        key = None if self.key is None else f"{self.key}-in-{depth}-{read}-{GROUPED_VERSION}"
+        stored = None if key is None else cache.load_arrays("transitions", key)
+        if stored is not None and all(n in stored for n in ("src", "starts", "cost")) \
+                and len(stored["starts"]) == self.n_segments + 1 and len(stored["src"]) == stored["starts"][-1]:
+            cached = stored["src"], stored["starts"], stored["cost"]
+        else:
+            cached = self._grouped(depth, read)
+            if key is not None:
+                cache.save_arrays("transitions", key, dict(zip(("src", "starts", "cost"), cached)), compress=False)
+        self._in_edges[(depth, read)] = cached
         return cached
+
+    def _grouped(self, depth: int, read: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``in_edges`` computed."""
+        M = self.n_segments
+        if 0 < read < depth:
+            src, starts, cost = self._grouped(depth, 0)
+            group = np.repeat(np.arange(M), np.diff(starts))
+            place = np.arange(len(src)) - starts[group]
+            # B's first ``read`` predecessors, and an A that lists B among its first ``read``
+            # successors (surely when cheaper than its read-th; a tie stays, read twice)
+            keep = (place >= read) & ((place < depth) | (cost >= self.succ_cost[src, read - 1]))
+            starts = np.zeros(M + 1, np.int64)
+            np.cumsum(np.bincount(group[keep], minlength=M), out=starts[1:])
+            return src[keep], starts, cost[keep]
+        src = np.repeat(np.arange(M, dtype=np.int32), depth)
+        dst, cost = self.succ[:, :depth].ravel(), self.succ_cost[:, :depth].ravel()
+        # a join cheaper than B's depth-th predecessor is in B's own list already
+        extra = cost >= self.pred_cost[dst, depth - 1]
+        src, dst, cost = src[extra], dst[extra], cost[extra]
+        # a stable sort by B; on 16-bit keys numpy sorts by radix, in linear time
+        order = np.argsort(dst.astype(np.uint16) if M <= 1 << 16 else dst, kind="stable")
+        src, dst, cost = src[order], dst[order], cost[order]
+        counts = np.bincount(dst, minlength=M)
+        starts = np.zeros(M + 1, np.int64)
+        np.cumsum(depth + counts, out=starts[1:])
+        own = (starts[:-1, None] + np.arange(depth)).ravel()
+        rank = np.arange(len(dst)) - (np.cumsum(counts) - counts)[dst]  # place within B's extra joins
+        at = starts[dst] + depth + rank
+        all_src = np.empty(starts[-1], np.int32)
+        all_cost = np.empty(starts[-1], np.float32)
+        all_src[own], all_cost[own] = self.pred[:, :depth].ravel(), self.pred_cost[:, :depth].ravel()
+        all_src[at], all_cost[at] = src, cost
+        return all_src, starts, all_cost
 
     def row(self, a: int) -> np.ndarray:
         """C_connect [M] out of segment a into every segment (exact)."""
@@ -317,10 +346,11 @@ def cached_graph(f, k: int | None = None, deep: int = DEEP_K, progress: Callable
     names = ("succ", "succ_cost", "pred", "pred_cost")
     if arrays is not None:
         if all(n in arrays and arrays[n].shape == (M, deep) for n in names):
-            return TransitionGraph(*(arrays[n] for n in names), k, FeatureCosts(f), complete=deep == M - 1)
+            return TransitionGraph(*(arrays[n] for n in names), k, FeatureCosts(f), complete=deep == M - 1, key=key)
         log.warning("the cached transition graph %s is damaged; computing it again", key[:12])
     graph = build_graph(f, k, deep, progress, cancelled)
-    cache.save_arrays("transitions", key, {n: getattr(graph, n) for n in names})
+    cache.save_arrays("transitions", key, {n: getattr(graph, n) for n in names}, compress=False)
+    graph.key = key
     return graph
 
 
@@ -348,16 +378,7 @@ class ListedJoins:
 
     def __init__(self, graph: "TransitionGraph", depth: int, beta: float, read: int = 0) -> None:
         M = graph.n_segments
-        src, starts, cost = graph.in_edges(depth)
-        if 0 < read < depth:
-            group = np.repeat(np.arange(M), np.diff(starts))
-            place = np.arange(len(src)) - starts[group]
-            # B's first ``read`` predecessors, and an A that lists B among its first ``read``
-            # successors (surely when cheaper than its read-th; a tie stays, read twice)
-            keep = (place >= read) & ((place < depth) | (cost >= graph.succ_cost[src, read - 1]))
-            src, cost = src[keep], cost[keep]
-            starts = np.zeros(M + 1, np.int64)
-            np.cumsum(np.bincount(group[keep], minlength=M), out=starts[1:])
+        src, starts, cost = graph.in_edges(depth, read)
         self.starts = starts
         self.src = src.astype(np.intp)  # numpy gathers with int32 indices at half the speed
         self.weight = (beta * cost).astype(np.float32)

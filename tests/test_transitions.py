@@ -221,6 +221,29 @@ def test_the_graph_is_cached_by_content_and_a_damaged_entry_is_rebuilt(caplog):
     assert graph_key(other, 10) != key
 
 
+def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_grouped_again():
+    f = random_library(300, seed=10).features
+    fresh = build_graph(f, k=6, deep=12)  # not cached: its joins are grouped in memory only
+    cached_graph(f, k=6, deep=12)
+    graph = cached_graph(f, k=6, deep=12)  # as a later run opens it
+    from core import cache
+    for depth, read in ((6, 0), (12, 6)):
+        expected = fresh.in_edges(depth, read)
+        got = graph.in_edges(depth, read)
+        assert all(np.array_equal(a, b) for a, b in zip(got, expected))
+        key = f"{graph.key}-in-{depth}-{read}-{transitions.GROUPED_VERSION}"
+        stored = cache.load_arrays("transitions", key)
+        assert all(np.array_equal(stored[n], a) for n, a in zip(("src", "starts", "cost"), expected))
+        cache.save_arrays("transitions", key, {"src": stored["src"][:5], "starts": stored["starts"],
+                                               "cost": stored["cost"]})  # damaged
+        again = cached_graph(f, k=6, deep=12).in_edges(depth, read)
+        assert all(np.array_equal(a, b) for a, b in zip(again, expected))
+    # and the layer step over them is the dense one
+    cost = np.random.default_rng(3).random(300).astype(np.float32)
+    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
+    np.testing.assert_allclose(LayerRelaxer(cached_graph(f, k=6, deep=12), 0.5).relax(cost), exact, rtol=1e-6)
+
+
 def test_building_the_graph_can_be_cancelled():
     f = random_library(600, seed=10).features
     with pytest.raises(Cancelled):
