@@ -395,14 +395,14 @@ class Filler:
 
     def bounds_pay(self) -> bool:
         """Whether exact tables should become bounded from the next step on: as ``bounded`` says,
-        else once BOUND_AFTER_STEPS steps have spent more in their deep stages than in their
-        first lists (bounding costs about one more reading of those per step, and saves most
-        of the deep stages' work)."""
+        else once BOUND_AFTER_STEPS steps have spent more on exact joins than on everything else
+        (bounding costs about two more readings of the first lists per step and saves most of
+        the exact joins, but rows it computes cannot be kept for later solves)."""
         if self.bounded is not None:
             return self.bounded
         steps = [r for r in (self.relaxer, self._reverse) if r is not None]
-        deep = sum(r.deep_work for r in steps)
-        return sum(r.layers for r in steps) >= BOUND_AFTER_STEPS and deep > sum(r.work for r in steps) - deep
+        exact = sum(r.exact_work for r in steps)
+        return sum(r.layers for r in steps) >= BOUND_AFTER_STEPS and exact > sum(r.work for r in steps) - exact
 
     def reverse_relaxer(self) -> LayerRelaxer:
         """The layer step over the reversed graph (the backward passes of the repetition search)."""

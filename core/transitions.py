@@ -439,8 +439,8 @@ class LayerRelaxer:
     ``fallbacks`` count the (layer, B) steps that needed the second and the third
     stage, ``exact_pairs`` the joins the third evaluated; ``layers`` and
     ``fallback_layers`` the steps and those with any third stage; ``work`` all of
-    it in first-stage joins read (WORK_PER_STEP and the like), ``deep_work`` the part of it
-    the second and third stages did.
+    it in first-stage joins read (WORK_PER_STEP and the like), ``exact_work`` the part of it
+    the third stage's exact joins did.
 
     With ``within`` a step computes only what a bounded search needs (``core.fill``): B
     whose least cost is provably above within[B] come back as inf, and only B at or
@@ -456,7 +456,7 @@ class LayerRelaxer:
     layers: int = 0
     fallback_layers: int = 0
     work: float = 0.0
-    deep_work: float = 0.0
+    exact_work: float = 0.0
 
     def __post_init__(self) -> None:
         g = self.graph
@@ -504,9 +504,7 @@ class LayerRelaxer:
         if not len(open_):
             return best
         self.deep += len(open_)
-        read = WORK_PER_DEEP_JOIN * int((self.second.starts[open_ + 1] - self.second.starts[open_]).sum())
-        self.work += read
-        self.deep_work += read
+        self.work += WORK_PER_DEEP_JOIN * int((self.second.starts[open_ + 1] - self.second.starts[open_]).sum())
         best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_))
         if self.second.complete:
             return best
@@ -519,7 +517,7 @@ class LayerRelaxer:
             limit = best[open_] if within is None else np.minimum(best[open_], within[open_])
             for a, b, value in self._unexcluded(cost, open_, limit):
                 np.minimum.at(best, b, value)
-            self.deep_work += self.work - work
+            self.exact_work += self.work - work
             if within is not None:
                 best[open_[best[open_] > within[open_]]] = np.inf
         return best
