@@ -564,25 +564,35 @@ class RunTables:
         return row
 
     def _bound(self, filler: "Filler", i: int, direction: int) -> None:
-        """Bound the tables from bar i on (its row exact) in ``direction`` (+1 forward, -1 backward).
-        The threshold is the least cost of a path that, past bar i, takes only the joins the first
-        lists hold (an upper bound on the optimum, computed with the lower bounds in one pass),
-        plus BOUND_MARGIN of it."""
+        """Bound the tables from bar i on (its row exact) in ``direction`` (+1 forward, -1 backward),
+        up to the bar ``known`` where exact rows from the run's other end begin.
+
+        The threshold is the cheaper of two feasible paths' costs, plus BOUND_MARGIN of it: the
+        least path that takes only the joins the first lists hold (its rows computed in the same
+        pass as the lower bounds), and the path the lower bounds rank cheapest, bar by bar,
+        costed with its exact joins (better where the short lists miss the joins that suit
+        the music).
+        """
         self.arrive, self.leave = list(self.arrive), list(self.leave)  # the kept rows stay exact
         if direction > 0:
             step, rows, known = filler.reverse_relaxer(), self.ahead, self.backward_from
             bars = range(known - 1, i - 1, -1)  # rows of leave_at(p), each from bar p + 1
-            exact, nodes = self.leave_at(known) if known > i else None, [self.nodes[p + 1] for p in bars]
+            exact, nodes = self.leave_at(known), [self.nodes[p + 1] for p in bars]
+            here = self.forward(i)
         else:
             step, rows, known = filler.relaxer, self.behind, self.forward_to
             bars = range(known + 1, i + 1)  # rows of arrive[p], each from bar p - 1
-            exact, nodes = self.arrive[known] if known < i else None, [self.nodes[p - 1] for p in bars]
+            exact, nodes = self.arrive[known], [self.nodes[p - 1] for p in bars]
+            here = self.nodes[i] + self.leave_at(i)
         low = high = exact
         for p, node in zip(bars, nodes):
             rows[p], high = step.lower(node + low), step.listed(node + high)
             low = rows[p]
-        rest = (self.leave_at(i) if direction > 0 else self.arrive[i]) if high is None else high
-        cost = float(np.min(self.nodes[i] + (self.arrive[i] if direction > 0 else self.leave_at(i)) + rest))
+        listed = float(np.min(here + high))
+        walk = list(bars)[::-1][1:] + [known] if known != i else []  # bars after i, in walking order
+        ranked = ranked_path_cost(here, rows[i], [self.nodes[p] for p in walk],
+                                  [rows[p] for p in walk[:-1]] + [exact], step) if walk else listed
+        cost = min(listed, ranked)
         self.threshold = cost + BOUND_MARGIN * abs(cost) if np.isfinite(cost) else np.inf
 
     def through(self, bar: int) -> np.ndarray:
@@ -630,6 +640,33 @@ class RunTables:
         through[segment] = np.inf
         b = int(np.argmin(through))
         return tables.path_through(filler, bar, b) if np.isfinite(through[b]) else None
+
+
+def ranked_path_cost(start: np.ndarray, ahead: np.ndarray, nodes: list[np.ndarray], lower: list[np.ndarray],
+                     step: LayerRelaxer) -> float:
+    """The exact cost of one feasible path (an upper bound on the optimum): the segment of least
+    ``start`` + ``ahead`` first, then at each later bar the segment of least estimated join +
+    node cost + lower bound on the rest, costed with its exact joins.
+
+    start, ahead : [M] the cost up to the walk's first bar, and a lower bound on the rest after it
+    nodes, lower : rows [M] for each later bar: node cost and a lower bound on the rest after it
+        (the last row: the exact cost of the rest)
+    step : the layer step in the walk's direction; a join is estimated by its listed cost, or by
+        the k-th listed join out of its source when it is not listed
+    """
+    g, beta = step.graph, step.beta
+    path = [int(np.argmin(start + ahead))]
+    for node, low in zip(nodes, lower):
+        m = path[-1]
+        w = np.full(len(node), step.first.floor_out[m], np.float32)
+        w[g.succ[m, :g.k]] = beta * g.succ_cost[m, :g.k]
+        w[m] = np.inf
+        path.append(int(np.argmin(w + node + low)))
+    path = np.array(path)
+    joins = beta * g.pair_costs(path[:-1], path[1:]).astype(float)
+    joins[path[:-1] == path[1:]] = np.inf
+    on_path = sum(float(node[m]) for node, m in zip(nodes, path[1:]))
+    return float(start[path[0]]) + float(joins.sum()) + on_path + float(lower[-1][path[-1]])
 
 
 def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,

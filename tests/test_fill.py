@@ -228,3 +228,31 @@ def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban(
         segments = np.r_[branch, 3, np.zeros(4, int)]
         expected = np.r_[again, 3, np.zeros(4, int)]
         assert f.plan_of(segments).total_cost == pytest.approx(f.plan_of(expected).total_cost, rel=1e-6)
+
+
+def test_runs_are_bounded_where_exact_joins_would_take_most_of_the_work():
+    """Joins all about as good as one another (as in real libraries): the lists prove little, so
+    the filler bounds its runs, computes far fewer exact joins, and finds the same optimum as the
+    dense programme. Sharp joins: it keeps exact rows."""
+    from core.connect import connect_cost_matrix
+    from core.fill import layered_shortest_path
+    from resources.synthetic_library import random_library
+    M, K = 300, 20
+    lib = random_library(M, seed=1)
+    rng = np.random.default_rng(2)
+    climax, durations = rng.random(K), np.full(K, 2.0)
+    flat = (1 + 0.01 * rng.random((M, M))).astype(np.float32)
+    runs = {b: Filler(lib, climax, durations, graph=graph_from_matrix(flat, k=4, deep=8), repeat_window=1,
+                      repeat_run=0, bounded=b) for b in (None, False)}
+    plans = {b: f.solve({}) for b, f in runs.items()}
+    assert runs[None].bounds_pay()
+    assert runs[None].relaxer.exact_pairs < 0.5 * runs[False].relaxer.exact_pairs
+    W = (0.5 * flat).astype(np.float32)
+    np.fill_diagonal(W, np.inf)
+    _, cost = layered_shortest_path([runs[None].node[q] for q in range(K)], [W] * (K - 1))
+    assert plans[None].total_cost == pytest.approx(cost, rel=1e-5)
+    f = lib.features
+    sharp = graph_from_matrix(connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate), k=32)
+    exact = Filler(lib, climax, durations, graph=sharp, repeat_window=1, repeat_run=0)
+    exact.solve({})
+    assert not exact.bounds_pay()
