@@ -584,15 +584,17 @@ class RunTables:
             bars = range(known + 1, i + 1)  # rows of arrive[p], each from bar p - 1
             exact, nodes = self.arrive[known], [self.nodes[p - 1] for p in bars]
             here = self.nodes[i] + self.leave_at(i)
-        low = high = exact
-        for p, node in zip(bars, nodes):
-            rows[p], high = step.lower(node + low), step.listed(node + high)
-            low = rows[p]
-        listed = float(np.min(here + high))
-        walk = list(bars)[::-1][1:] + [known] if known != i else []  # bars after i, in walking order
-        ranked = ranked_path_cost(here, rows[i], [self.nodes[p] for p in walk],
-                                  [rows[p] for p in walk[:-1]] + [exact], step) if walk else listed
-        cost = min(listed, ranked)
+        if not bars:  # the exact rows from the other end reach bar i: its optimum is known
+            cost = float(np.min(here + (self.leave_at(i) if direction > 0 else self.arrive[i])))
+        else:
+            low = high = exact
+            for p, node in zip(bars, nodes):
+                rows[p], high = step.lower(node + low), step.listed(node + high)
+                low = rows[p]
+            walk = list(bars)[::-1][1:] + [known]  # the bars after i, in walking order
+            ranked = ranked_path_cost(here, rows[i], [self.nodes[p] for p in walk],
+                                      [rows[p] for p in walk[:-1]] + [exact], step)
+            cost = min(float(np.min(here + high)), ranked)
         self.threshold = cost + BOUND_MARGIN * abs(cost) if np.isfinite(cost) else np.inf
 
     def through(self, bar: int) -> np.ndarray:

@@ -256,3 +256,21 @@ def test_runs_are_bounded_where_exact_joins_would_take_most_of_the_work():
     exact = Filler(lib, climax, durations, graph=sharp, repeat_window=1, repeat_run=0)
     exact.solve({})
     assert not exact.bounds_pay()
+
+
+def test_tables_bounded_where_exact_rows_from_both_ends_already_meet_stay_exact():
+    """Exact rows forward through bar 6 and backward through bar 5, then bounded: the optimum
+    through bar 6 is known, so the threshold is that optimum and later bars keep it."""
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    lib = random_library(200, seed=13)
+    rng = np.random.default_rng(14)
+    climax, graph = rng.random(10), build_graph(lib.features, k=4, deep=8)
+    best = Filler(lib, climax, np.full(10, 2.0), graph=graph, repeat_window=1, repeat_run=0,
+                  bounded=False)._solve_run(0, 10, None, None)[1]
+    f = Filler(lib, climax, np.full(10, 2.0), graph=graph, repeat_window=1, repeat_run=0, bounded=False)
+    tables = f._new_tables(0, 10, None, None, {}).extended(f, 5, 6)
+    f.bounded = True
+    tables.extended(f, 8, 8)
+    assert tables.bounded and tables.threshold == pytest.approx(best, rel=1e-3)
+    assert float(tables.through(8).min()) == pytest.approx(best, rel=1e-6)
