@@ -45,7 +45,7 @@ REPEAT_SEARCH_WORK = 4e7
 # a bounded run's threshold: a feasible path's cost and this share of it, so that the repetition
 # search's branches (second-best paths) are mostly found exact under it too
 BOUND_MARGIN = 1e-4
-BOUND_AFTER_STEPS = 3  # layer steps measured before the filler decides whether bounding pays
+BOUND_AFTER_STEPS = 1  # layer steps measured before the filler decides whether bounding pays
 
 
 def stretch_factors(bar_durations: np.ndarray, segment_durations: np.ndarray) -> np.ndarray:
@@ -97,7 +97,8 @@ class Filler:
     allowed : [M] bool, segments that may fill free bars (e.g. a tag filter); pins are exempt
     repeat_window, repeat_run : the repetition rule (see ``repetition_violation``); 0 switches a part off
     bounded : whether runs are solved with bounded tables (``RunTables``): None decides as the
-        steps go (``bounds_pay``); the optimum is the same either way, only its cost differs
+        steps go (``bounds_pay``, which sets it); the optimum is the same either way, only its
+        cost differs
     """
 
     lib: Library
@@ -398,11 +399,12 @@ class Filler:
         else once BOUND_AFTER_STEPS steps have spent more on exact joins than on everything else
         (bounding costs about two more readings of the first lists per step and saves most of
         the exact joins, but rows it computes cannot be kept for later solves)."""
-        if self.bounded is not None:
-            return self.bounded
-        steps = [r for r in (self.relaxer, self._reverse) if r is not None]
-        exact = sum(r.exact_work for r in steps)
-        return sum(r.layers for r in steps) >= BOUND_AFTER_STEPS and exact > sum(r.work for r in steps) - exact
+        if self.bounded is None:
+            steps = [r for r in (self.relaxer, self._reverse) if r is not None]
+            exact = sum(r.exact_work for r in steps)
+            if sum(r.layers for r in steps) >= BOUND_AFTER_STEPS and exact > sum(r.work for r in steps) - exact:
+                self.bounded = True  # once: bounded steps do few exact joins, so the tally would swing back
+        return bool(self.bounded)
 
     def reverse_relaxer(self) -> LayerRelaxer:
         """The layer step over the reversed graph (the backward passes of the repetition search)."""
