@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import heapq
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -111,6 +112,7 @@ class Filler:
     repeat_window: int = DEFAULT_REPEAT_WINDOW
     repeat_run: int = DEFAULT_REPEAT_RUN
     bounded: bool | None = None
+    _tally: tuple[int, float, float] = (0, 0.0, 0.0)  # exact steps measured, their exact-join and other work
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _forward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (a, left) -> rows of RunTables.arrive
     _backward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (b, right) -> rows of RunTables.leave
@@ -396,15 +398,25 @@ class Filler:
 
     def bounds_pay(self) -> bool:
         """Whether exact tables should become bounded from the next step on: as ``bounded`` says,
-        else once BOUND_AFTER_STEPS steps have spent more on exact joins than on everything else
+        else once BOUND_AFTER_STEPS measured steps (``measuring``) spent more on exact joins than on the rest
         (bounding costs about two more readings of the first lists per step and saves most of
         the exact joins, but rows it computes cannot be kept for later solves)."""
         if self.bounded is None:
-            steps = [r for r in (self.relaxer, self._reverse) if r is not None]
-            exact = sum(r.exact_work for r in steps)
-            if sum(r.layers for r in steps) >= BOUND_AFTER_STEPS and exact > sum(r.work for r in steps) - exact:
+            steps, exact, other = self._tally
+            if steps >= BOUND_AFTER_STEPS and exact > other:
                 self.bounded = True  # once: bounded steps do few exact joins, so the tally would swing back
         return bool(self.bounded)
+
+    @contextmanager
+    def measuring(self, step: LayerRelaxer, counted: bool):
+        """Count the work of the exact layer step inside into the tally ``bounds_pay`` reads, when
+        ``counted``: not the first step from a run's end, whose costs (the node costs alone
+        when no pin is there) are all about equal, the worst case of every library."""
+        work, exact = step.work, step.exact_work
+        yield
+        if counted:
+            done = step.exact_work - exact
+            self._tally = (self._tally[0] + 1, self._tally[1] + done, self._tally[2] + step.work - work - done)
 
     def reverse_relaxer(self) -> LayerRelaxer:
         """The layer step over the reversed graph (the backward passes of the repetition search)."""
@@ -530,17 +542,21 @@ class RunTables:
         exact tables become bounded on the way when ``filler.bounds_pay``."""
         a = self.first
         forward, backward = filler.relaxer, filler.reverse_relaxer()
+        n = len(self.nodes)
         for i in range(self.forward_to + 1, hi - a + 1):
             if self.threshold is None and filler.bounds_pay():
                 self._bound(filler, i - 1, +1)
             within = self.threshold - self.nodes[i] - self._lower_leave(backward, i) if self.bounded else None
-            self.arrive.append(forward.relax(self.forward(i - 1), needed=np.isfinite(self.nodes[i]), within=within))
+            with filler.measuring(forward, i > 1 and within is None):
+                self.arrive.append(forward.relax(self.forward(i - 1), needed=np.isfinite(self.nodes[i]),
+                                                 within=within))
         for i in range(self.backward_from - 1, lo - a - 1, -1):
             if self.threshold is None and filler.bounds_pay():
                 self._bound(filler, i + 1, -1)
             within = self.threshold - self.nodes[i] - self._lower_arrive(forward, i) if self.bounded else None
-            self.leave.append(backward.relax(self.nodes[i + 1] + self.leave_at(i + 1),
-                                             needed=np.isfinite(self.nodes[i]), within=within))
+            with filler.measuring(backward, i < n - 2 and within is None):
+                self.leave.append(backward.relax(self.nodes[i + 1] + self.leave_at(i + 1),
+                                                 needed=np.isfinite(self.nodes[i]), within=within))
         return self
 
     def _lower_leave(self, backward: LayerRelaxer, i: int) -> np.ndarray:
