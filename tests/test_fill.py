@@ -274,3 +274,18 @@ def test_tables_bounded_where_exact_rows_from_both_ends_already_meet_stay_exact(
     tables.extended(f, 8, 8)
     assert tables.bounded and tables.threshold == pytest.approx(best, rel=1e-3)
     assert float(tables.through(8).min()) == pytest.approx(best, rel=1e-6)
+
+
+def test_the_bounding_decision_counts_no_first_step_from_a_runs_end():
+    """From a run's end with no pin, a step's costs are the node costs alone, about equal for
+    every library: such a step says nothing about whether bounding pays."""
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    lib = random_library(200, seed=15)
+    f = Filler(lib, np.random.default_rng(16).random(6), np.full(6, 2.0), graph=build_graph(lib.features, k=4, deep=8),
+               repeat_window=1, repeat_run=0, bounded=None)
+    f._new_tables(0, 6, None, None, {}).extended(f, 5, 1)  # forward: bar 0 to 1 only
+    f._new_tables(0, 6, None, None, {}).extended(f, 4, 0)  # backward: bar 5 to 4 only
+    assert f._tally[0] == 0 and f.relaxer.layers + f.reverse_relaxer().layers == 2
+    f._new_tables(0, 6, None, None, {}).extended(f, 5, 2)  # forward on from the kept rows: 1 to 2 counts
+    assert f._tally[0] == 1 and f.relaxer.layers == 2
