@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import LibraryError
 from .library import Library
-from .transitions import WORK_PER_STEP, LayerRelaxer, TransitionGraph, library_graph
+from .transitions import WORK_PER_STEP, ExactJoinsDeferred, LayerRelaxer, TransitionGraph, library_graph
 
 STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
@@ -539,25 +539,42 @@ class RunTables:
 
     def extended(self, filler: "Filler", lo: int, hi: int) -> "RunTables":
         """The tables filled for paths through bars lo..hi (forward through hi, backward through lo);
-        exact tables become bounded on the way when ``filler.bounds_pay``."""
-        a = self.first
-        forward, backward = filler.relaxer, filler.reverse_relaxer()
-        n = len(self.nodes)
+        exact tables become bounded on the way when bounding pays (``_step``)."""
+        a, n = self.first, len(self.nodes)
         for i in range(self.forward_to + 1, hi - a + 1):
-            if self.threshold is None and filler.bounds_pay():
-                self._bound(filler, i - 1, +1)
-            within = self.threshold - self.nodes[i] - self._lower_leave(backward, i) if self.bounded else None
-            with filler.measuring(forward, i > 1 and within is None):
-                self.arrive.append(forward.relax(self.forward(i - 1), needed=np.isfinite(self.nodes[i]),
-                                                 within=within))
+            row = self._step(filler, i, +1, from_end=i == 1)  # first: bounding replaces the lists
+            self.arrive.append(row)
         for i in range(self.backward_from - 1, lo - a - 1, -1):
-            if self.threshold is None and filler.bounds_pay():
-                self._bound(filler, i + 1, -1)
-            within = self.threshold - self.nodes[i] - self._lower_arrive(forward, i) if self.bounded else None
-            with filler.measuring(backward, i < n - 2 and within is None):
-                self.leave.append(backward.relax(self.nodes[i + 1] + self.leave_at(i + 1),
-                                                 needed=np.isfinite(self.nodes[i]), within=within))
+            row = self._step(filler, i, -1, from_end=i == n - 2)
+            self.leave.append(row)
         return self
+
+    def _step(self, filler: "Filler", i: int, direction: int, from_end: bool) -> np.ndarray:
+        """The row of bar i, arrive[i] (``direction`` +1) or leave_at(i) (-1), from its neighbour's.
+
+        Exact while the tables are; an exact step is measured for ``Filler.bounds_pay`` and,
+        while the filler has not decided, deferred when its exact joins would cost more than
+        the rest of it: the tables are then bounded from here and the step is taken bounded.
+        A step ``from_end`` (the first from the run's end: with no pin there, its costs are the
+        node costs alone, about equal in every library) is neither measured nor deferred.
+        """
+        forward, backward = filler.relaxer, filler.reverse_relaxer()
+        step = forward if direction > 0 else backward
+        cost = self.forward(i - 1) if direction > 0 else self.nodes[i + 1] + self.leave_at(i + 1)
+        needed = np.isfinite(self.nodes[i])
+        if self.threshold is None and filler.bounds_pay():
+            self._bound(filler, i - direction, direction)
+        if self.threshold is None:
+            try:
+                with filler.measuring(step, not from_end):
+                    return step.relax(cost, needed, defer=filler.bounded is None and not from_end)
+            except ExactJoinsDeferred:
+                filler.bounded = True
+                self._bound(filler, i - direction, direction)
+        if not self.bounded:  # no feasible path to bound with: exact for good
+            return step.relax(cost, needed)
+        rest = self._lower_leave(backward, i) if direction > 0 else self._lower_arrive(forward, i)
+        return step.relax(cost, needed, within=self.threshold - self.nodes[i] - rest)
 
     def _lower_leave(self, backward: LayerRelaxer, i: int) -> np.ndarray:
         """A lower bound on leave_at(i): the row itself where computed (a bounded row is above the

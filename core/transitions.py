@@ -52,6 +52,10 @@ log = logging.getLogger("choreo")
 _step_pool: ThreadPoolExecutor | None = None
 
 
+class ExactJoinsDeferred(Exception):
+    """A layer step asked to ``defer`` found its exact joins would cost more than the rest of it."""
+
+
 def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, starts: np.ndarray,
                     edges: np.ndarray | None = None) -> np.ndarray:
     """min over the joins e of each group of cost[src[e]] + weight[e].
@@ -475,13 +479,16 @@ class LayerRelaxer:
         return len(self.first.src)
 
     def relax(self, cost: np.ndarray, needed: np.ndarray | None = None,
-              within: np.ndarray | None = None) -> np.ndarray:
+              within: np.ndarray | None = None, defer: bool = False) -> np.ndarray:
         """best [M] = min_A cost[A] + w(A, B) for the layer costs ``cost`` [M]; with ``needed`` [M]
         bool, only those entries are exact (the others are the listed minimum, an upper bound: e.g.
         segments the next bar cannot use); with ``within`` [M], entries provably above it are inf
-        and only those at or under it exact. ``predecessor`` recovers the minimising A of one B."""
+        and only those at or under it exact. With ``defer``, ExactJoinsDeferred is raised instead of
+        a third stage that would cost more than the rest of the step (before any exact join).
+        ``predecessor`` recovers the minimising A of one B."""
         cost = np.asarray(cost, np.float32)
         first = self.first
+        start = self.work
         self.layers += 1
         if within is None:
             best = first.minimum(cost)
@@ -515,7 +522,7 @@ class LayerRelaxer:
             self.fallback_layers += 1
             work = self.work
             limit = best[open_] if within is None else np.minimum(best[open_], within[open_])
-            for a, b, value in self._unexcluded(cost, open_, limit):
+            for a, b, value in self._unexcluded(cost, open_, limit, (work - start) if defer else None):
                 np.minimum.at(best, b, value)
             self.exact_work += self.work - work
             if within is not None:
@@ -538,14 +545,17 @@ class LayerRelaxer:
         return self.first.minimum(np.asarray(cost, np.float32))
 
     def lower(self, cost: np.ndarray) -> np.ndarray:
-        """[M] a lower bound on ``relax(cost)``: the least over B's first listed joins and the
-        first lists' bound over the rest (one reading of the first lists, no exact join)."""
+        """[M] a lower bound on ``relax(cost)``: the least over B's deep listed joins and the deep
+        lists' bound over the rest (every listed join read, no exact join: the deep floors make
+        bounds far tighter than the first lists', which a bounded search adds up over many bars)."""
         cost = np.asarray(cost, np.float32)
         low = self.first.minimum(cost)
         self.work += WORK_PER_STEP + len(self.first.src)
-        if not self.first.complete:
-            np.minimum(low, self.first.bound(cost), out=low)
-        return low
+        if self.first.complete:
+            return low
+        np.minimum(low, self.second.minimum(cost), out=low)
+        self.work += WORK_PER_DEEP_JOIN * len(self.second.src)
+        return low if self.second.complete else np.minimum(low, self.second.bound(cost), out=low)
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
         """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first
@@ -564,10 +574,11 @@ class LayerRelaxer:
         values = np.concatenate([f[2] for f in found])
         return int(sources[np.argmin(values)])
 
-    def _unexcluded(self, cost: np.ndarray, targets: np.ndarray, limit: np.ndarray):
+    def _unexcluded(self, cost: np.ndarray, targets: np.ndarray, limit: np.ndarray, defer_over: float | None = None):
         """The joins (A, B) into ``targets`` that the deep bound does not put above ``limit``
         [len(targets)]: cost[A] + max(floor_in(B), floor_out(A)) <= limit(B). Yields index
-        arrays A, B and cost[A] + w(A, B) (exact), at most about PAIR_CHUNK candidates at a time.
+        arrays A, B and cost[A] + w(A, B) (exact), at most about PAIR_CHUNK candidates at a time;
+        raises ExactJoinsDeferred once the exact joins' work would pass ``defer_over``.
 
         An A with floor_out(A) <= floor_in(B) needs cost[A] <= limit(B) - floor_in(B), the others
         cost[A] + floor_out(A) <= limit(B): each a prefix of the sources sorted by that value,
@@ -579,6 +590,7 @@ class LayerRelaxer:
         reach = cost + s.floor_out
         # float32 rounding: the prefixes reach a hair further, and the exact test below decides
         generous = lambda v: np.where(np.isfinite(v), v + np.abs(v) * 1e-6 + 1e-30, v)
+        found = 0
         for value, threshold, own_floor in ((cost, limit - floor_in, False), (reach, limit, True)):
             order = sources[np.argsort(value[sources], kind="stable")]
             counts = np.searchsorted(value[order], generous(threshold), side="right")
@@ -595,6 +607,9 @@ class LayerRelaxer:
                 ok = (s.floor_out[a] > floor_in[ti]) == own_floor
                 ok &= cost[a] + np.maximum(floor_in[ti], s.floor_out[a]) <= limit[ti]
                 a, b = a[ok], targets[ti[ok]]
+                found += len(a)
+                if defer_over is not None and WORK_PER_PAIR * found > defer_over:
+                    raise ExactJoinsDeferred
                 w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
                 w[a == b] = np.inf
                 self.exact_pairs += len(a)

@@ -148,6 +148,20 @@ def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above():
     assert 0.3 < finite.mean() < 0.8
 
 
+def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
+    from core.transitions import ExactJoinsDeferred
+    rng = np.random.default_rng(5)
+    flat = (1 + 0.01 * rng.random((300, 300))).astype(np.float32)  # every join about as good
+    cost = rng.random(300).astype(np.float32)
+    relaxer = LayerRelaxer(graph_from_matrix(flat, k=4, deep=8), beta=0.5)
+    with pytest.raises(ExactJoinsDeferred):
+        relaxer.relax(cost, defer=True)
+    f = random_library(300, seed=4).features
+    sharp = LayerRelaxer(build_graph(f, k=32, deep=64), beta=0.5)
+    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
+    np.testing.assert_allclose(sharp.relax(cost, defer=True), exact, rtol=1e-6)
+
+
 def test_the_lower_and_listed_steps_bracket_the_exact_one():
     f = random_library(300, seed=8).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
