@@ -545,7 +545,10 @@ class MainWindow(QMainWindow):
         self.busy = True
         self.status("Generating…")
         project = self.project
-        method, library = project.method_object(), project.library
+        # what the worker computes is fixed here: the document may change while it runs (the
+        # method chosen again, say), and a plan of the method the dialog below was not made for
+        # would train a model with no progress shown
+        method, library, request = project.method_object(), project.library, project.request()
         dialog = None
         if method.needs_preparation(library):  # e.g. a model to train on this library, once
             dialog = QProgressDialog(f"Preparing {method.title} for this library…", "", 0, 1000, self)
@@ -556,7 +559,7 @@ class MainWindow(QMainWindow):
 
         def work(progress):
             method.prepare(library, progress)
-            plan = project.compute_plan()
+            plan = method.generate(request)
             return plan, project.stitch_plan(plan)
 
         def finish():

@@ -546,6 +546,24 @@ def test_choosing_the_two_level_method_trains_it_with_a_progress_dialog_then_gen
     assert w.project.plan.start == pytest.approx(w.project.song.grid.bars[0, 0])
 
 
+def test_a_method_chosen_while_another_generates_is_prepared_with_its_dialog_after_it(window, qtbot, monkeypatch):
+    """The worker computes the plan of the method it was started for; the one chosen meanwhile
+    follows, with its own preparation dialog (it once trained inside the first one's worker,
+    with no progress shown)."""
+    pytest.importorskip("torch")
+    import time
+    from PySide6.QtWidgets import QProgressDialog
+    w = window
+    w.project.method_parameters["two-level"] = {"epochs": 3, "autoencoder_epochs": 11}
+    authoring = w.project.method_object()
+    monkeypatch.setattr(type(authoring), "prepare", lambda self, library, progress: time.sleep(2))
+    qtbot.keyClick(w, Qt.Key_G)
+    qtbot.waitUntil(lambda: w.busy, timeout=10000)
+    w.change_method("two-level")
+    qtbot.waitUntil(lambda: w.findChild(QProgressDialog, "method-preparation") is not None, timeout=120000)
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan.method == "two-level", timeout=300000)
+
+
 def test_the_quality_panel_shows_the_report_of_the_dance_on_screen(window, qtbot):
     """The viewport gets the new dance first; its quality report follows from a worker."""
     window.inspector.quality.setText("")
