@@ -18,6 +18,13 @@ transition graph with a bound that proves it exact (``core.transitions``), so
 no M x M array is formed. Pins cut the song into independent runs of free
 bars; each run's solution is cached, so changing one pin re-solves only the
 runs beside it.
+
+Where the layer step's bounds prove little (joins all about as good as one
+another, as in real capture) a run is bounded instead (``RunTables``): the cost
+of a feasible path is a threshold, lower bounds on the rest of the run say which
+segments a path under it can pass through at each bar, and only those are
+computed exactly. Paths under the threshold, the optimum among them, keep their
+exact cost; the dense programme's optimum is found either way.
 """
 from __future__ import annotations
 

@@ -22,6 +22,12 @@ floor_out turns into one prefix and one suffix minimum per layer. Where the
 listed minimum does not beat that bound, the same is done with the deep lists,
 and last the exact join is computed for every pair (A, B) whose bound is not
 above B's best so far, so every step is exact.
+
+The same lists bound a step from both sides without any exact join (``lower``,
+``listed``), which is what a bounded run of ``core.fill`` needs: when every join
+is about as good as any other, the floors prove little and the third stage would
+compute millions of joins; a limit per segment (``within``) then lets a step
+compute only the segments a path under the run's threshold can pass through.
 """
 from __future__ import annotations
 
