@@ -136,8 +136,8 @@ def test_the_looping_previews_rest_while_a_worker_computes(window, qtbot, monkey
     qtbot.waitUntil(lambda: 2 in window.candidates_of, timeout=30000)
     paints = PaintCounter(window.grid.cells[0].view)
     qtbot.waitUntil(lambda: paints.count >= 3, timeout=5000)  # a preview plays
-    compute_plan = window.project.compute_plan
-    monkeypatch.setattr(window.project, "compute_plan", lambda: (time.sleep(1.5), compute_plan())[1])  # a long Generate
+    method = type(window.project.method_object())
+    monkeypatch.setattr(method, "prepare", lambda self, library, progress: time.sleep(1.5))  # a long Generate
     qtbot.keyClick(window, Qt.Key_G)
     qtbot.waitUntil(lambda: window.busy, timeout=5000)
     qtbot.wait(50)
@@ -554,7 +554,8 @@ def test_a_method_chosen_while_another_generates_is_prepared_with_its_dialog_aft
     import time
     from PySide6.QtWidgets import QProgressDialog
     w = window
-    w.project.method_parameters["two-level"] = {"epochs": 3, "autoencoder_epochs": 11}
+    # settings of its own, so that no earlier test has trained these models
+    w.project.method_parameters["two-level"] = {"epochs": 2, "autoencoder_epochs": 7}
     authoring = w.project.method_object()
     monkeypatch.setattr(type(authoring), "prepare", lambda self, library, progress: time.sleep(2))
     qtbot.keyClick(w, Qt.Key_G)
