@@ -499,6 +499,9 @@ class RunTables:
     threshold: float | None = None
     ahead: dict[int, np.ndarray] = field(default_factory=dict, repr=False)  # lower bounds on leave_at(i)
     behind: dict[int, np.ndarray] = field(default_factory=dict, repr=False)  # lower bounds on arrive[i]
+    # those of them made from exact rows: bounds under any threshold (the others may come from
+    # bounded rows, above the truth where a path passes this threshold, so not under a wider one)
+    exact_bounds: tuple[dict, dict] = field(default_factory=lambda: ({}, {}), repr=False)
 
     @property
     def forward_to(self) -> int:
@@ -533,12 +536,13 @@ class RunTables:
             nodes[i][m] = np.inf
         bars = [q - self.first for q, _ in bans]
         return RunTables(self.first, nodes, self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)],
-                         self.threshold, dict(self.ahead), dict(self.behind))
+                         self.threshold, dict(self.ahead), dict(self.behind), self.exact_bounds)
 
     def with_threshold(self, threshold: float) -> "RunTables":
         """The same run bounded by another threshold (inf: exact), from its first rows again."""
-        return RunTables(self.first, self.nodes, self.arrive[:1], self.leave[:1], threshold, dict(self.ahead),
-                         dict(self.behind))
+        ahead, behind = self.exact_bounds
+        return RunTables(self.first, self.nodes, self.arrive[:1], self.leave[:1], threshold, dict(ahead),
+                         dict(behind), self.exact_bounds)
 
     def steps_to(self, lo: int, hi: int) -> int:
         """The layer steps ``extended(filler, lo, hi)`` takes."""
@@ -633,6 +637,7 @@ class RunTables:
             for p, node in zip(bars, nodes):
                 rows[p], high = step.lower(node + low), step.listed(node + high)
                 low = rows[p]
+            self.exact_bounds = (dict(self.ahead), dict(self.behind))
             walk = list(bars)[::-1][1:] + [known]  # the bars after i, in walking order
             ranked = ranked_path_cost(here, rows[i], [self.nodes[p] for p in walk],
                                       [rows[p] for p in walk[:-1]] + [exact], step)

@@ -289,3 +289,26 @@ def test_the_bounding_decision_counts_no_first_step_from_a_runs_end():
     assert f._tally[0] == 0 and f.relaxer.layers + f.reverse_relaxer().layers == 2
     f._new_tables(0, 6, None, None, {}).extended(f, 5, 2)  # forward on from the kept rows: 1 to 2 counts
     assert f._tally[0] == 1 and f.relaxer.layers == 2
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_bounded_runs_with_widened_thresholds_keep_the_exact_constrained_optimum(seed, monkeypatch):
+    """Short lists (their lower bounds far from exact), no margin: the repetition search's
+    branches are solved again under wider thresholds, backward and forward, and end where
+    the exact tables do (those are checked against brute force above)."""
+    import core.fill
+    from core.fill import RunTables
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    monkeypatch.setattr(core.fill, "BOUND_MARGIN", 0.0)
+    widened = []
+    with_threshold = RunTables.with_threshold
+    monkeypatch.setattr(RunTables, "with_threshold", lambda self, t: widened.append(t) or with_threshold(self, t))
+    lib = random_library(150, seed=seed)
+    rng = np.random.default_rng(seed)
+    graph, K = build_graph(lib.features, k=3, deep=6), 14
+    climax = rng.random(K)
+    plans = [Filler(lib, climax, np.full(K, 2.0), graph=graph, bounded=b, repeat_window=4, repeat_run=2).solve({3: 5})
+             for b in (True, False)]
+    assert widened and plans[0].mended == plans[1].mended == 0
+    assert plans[0].total_cost == pytest.approx(plans[1].total_cost, rel=1e-6)
