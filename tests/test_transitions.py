@@ -262,3 +262,26 @@ def test_building_the_graph_can_be_cancelled():
     f = random_library(600, seed=10).features
     with pytest.raises(Cancelled):
         build_graph(f, k=4, deep=8, cancelled=lambda: True)
+
+
+def test_a_bounded_fill_of_real_capture_finds_the_dense_programmes_cost(tmp_path, shared_bvh_dir):
+    """The Perfume captures (real motion, mirrored: joins all about as good, where bounding is
+    chosen) with short lists, so the bounds and the exact joins both have work to do."""
+    import shutil
+    from core.library import build_library
+    for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
+        shutil.copy(f, tmp_path / f.name)
+    lib = build_library(tmp_path, bpm=128.0, mirror=True)
+    K = 24
+    climax, d = np.random.default_rng(9).random(K), float(np.median(lib.features.duration))
+    graph = build_graph(lib.features, k=4, deep=8)
+    fillers = {b: Filler(lib, climax, np.full(K, d), graph=graph, repeat_window=1, repeat_run=0, bounded=b)
+               for b in (None, True)}
+    plans = {b: f.solve({6: 3}) for b, f in fillers.items()}
+    W = (0.5 * dense(lib.features)).astype(np.float32)
+    node = [fillers[True].node[q] for q in range(K)]
+    node[6] = np.where(np.arange(len(lib)) == 3, fillers[True].node[6, 3], np.inf).astype(np.float32)
+    _, cost = layered_shortest_path(node, [W] * (K - 1))
+    assert fillers[None].bounds_pay()  # real capture: the filler chose to bound by itself
+    for plan in plans.values():
+        assert plan.total_cost == pytest.approx(cost, rel=1e-5)
