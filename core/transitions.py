@@ -454,8 +454,9 @@ class LayerRelaxer:
 
     With ``within`` a step computes only what a bounded search needs (``core.fill``): B
     whose least cost is provably above within[B] come back as inf, and only B at or
-    under it are made exact. ``lower(cost)`` is a lower bound on every entry of the step
-    from one reading of the first lists (the bounds that such a search prunes with).
+    under it are made exact. ``lower(cost)`` and ``listed(cost)`` bound every entry of the
+    step from below and above from the lists alone, with no exact join (the bounds such a
+    search prunes with, and its threshold).
     """
 
     graph: TransitionGraph
@@ -490,7 +491,8 @@ class LayerRelaxer:
         bool, only those entries are exact (the others are the listed minimum, an upper bound: e.g.
         segments the next bar cannot use); with ``within`` [M], entries provably above it are inf
         and only those at or under it exact. With ``defer``, ExactJoinsDeferred is raised instead of
-        a third stage that would cost more than the rest of the step (before any exact join).
+        a third stage once its exact joins would cost more than the rest of the step (the joins
+        computed until then are work lost, at most that much).
         ``predecessor`` recovers the minimising A of one B."""
         cost = np.asarray(cost, np.float32)
         first = self.first
