@@ -567,7 +567,10 @@ class RunTables:
         while the filler has not decided, deferred when its exact joins would cost more than
         the rest of it: the tables are then bounded from here and the step is taken bounded.
         A step ``from_end`` (the first from the run's end: with no pin there, its costs are the
-        node costs alone, about equal in every library) is neither measured nor deferred.
+        node costs alone, about equal in every library) is not measured, and its deferral says
+        nothing: the step after it decides instead, probed on the row this one reached
+        (``_next_step_defers``), so that a library that needs bounding skips this step's exact
+        joins too (the costliest of all: about a second at 20,000 segments).
         """
         forward, backward = filler.relaxer, filler.reverse_relaxer()
         step = forward if direction > 0 else backward
@@ -578,14 +581,30 @@ class RunTables:
         if self.threshold is None:
             try:
                 with filler.measuring(step, not from_end):
-                    return step.relax(cost, needed, defer=filler.bounded is None and not from_end)
-            except ExactJoinsDeferred:
+                    return step.relax(cost, needed, defer=filler.bounded is None)
+            except ExactJoinsDeferred as deferred:
+                if from_end and not self._next_step_defers(filler, step, deferred.row + self.nodes[i], i + direction):
+                    return step.relax(cost, needed)
                 filler.bounded = True
                 self._bound(filler, i - direction, direction)
         if not self.bounded:  # no feasible path to bound with: exact for good
             return step.relax(cost, needed)
         rest = self._lower_leave(backward, i) if direction > 0 else self._lower_arrive(forward, i)
         return step.relax(cost, needed, within=self.threshold - self.nodes[i] - rest)
+
+    def _next_step_defers(self, filler: "Filler", step: LayerRelaxer, cost: np.ndarray, after: int) -> bool:
+        """Whether the step into bar ``after``, measured, defers its exact joins from ``cost``, the row
+        of the deferred step before it (an upper bound, exact wherever the lists prove it) plus its
+        node costs: a probe that costs about what that step would. False where the run has no
+        bar ``after``."""
+        if not 0 <= after < len(self.nodes):
+            return False
+        try:
+            with filler.measuring(step, True):
+                step.relax(cost, np.isfinite(self.nodes[after]), defer=True)
+        except ExactJoinsDeferred:
+            return True
+        return False
 
     def _lower_leave(self, backward: LayerRelaxer, i: int) -> np.ndarray:
         """A lower bound on leave_at(i): the row itself where computed (a bounded row is above the

@@ -59,7 +59,15 @@ _step_pool: ThreadPoolExecutor | None = None
 
 
 class ExactJoinsDeferred(Exception):
-    """A layer step asked to ``defer`` found its exact joins would cost more than the rest of it."""
+    """A layer step asked to ``defer`` found its exact joins would cost more than the rest of it.
+
+    ``row`` [M]: the step's row when it gave up, an upper bound on the exact one (the least over
+    every listed join and the exact joins computed by then), equal to it wherever the lists prove it.
+    """
+
+    def __init__(self, row: np.ndarray | None = None) -> None:
+        super().__init__()
+        self.row = row
 
 
 def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, starts: np.ndarray,
@@ -492,7 +500,7 @@ class LayerRelaxer:
         segments the next bar cannot use); with ``within`` [M], entries provably above it are inf
         and only those at or under it exact. With ``defer``, ExactJoinsDeferred is raised instead of
         a third stage once its exact joins would cost more than the rest of the step (the joins
-        computed until then are work lost, at most that much).
+        computed until then are work lost, at most that much; the exception holds the row so far).
         ``predecessor`` recovers the minimising A of one B."""
         cost = np.asarray(cost, np.float32)
         first = self.first
@@ -530,9 +538,13 @@ class LayerRelaxer:
             self.fallback_layers += 1
             work = self.work
             limit = best[open_] if within is None else np.minimum(best[open_], within[open_])
-            for a, b, value in self._unexcluded(cost, open_, limit, (work - start) if defer else None):
-                np.minimum.at(best, b, value)
-            self.exact_work += self.work - work
+            try:
+                for a, b, value in self._unexcluded(cost, open_, limit, (work - start) if defer else None):
+                    np.minimum.at(best, b, value)
+            except ExactJoinsDeferred:
+                raise ExactJoinsDeferred(best) from None
+            finally:
+                self.exact_work += self.work - work
             if within is not None:
                 best[open_[best[open_] > within[open_]]] = np.inf
         return best
@@ -599,6 +611,9 @@ class LayerRelaxer:
         # float32 rounding: the prefixes reach a hair further, and the exact test below decides
         generous = lambda v: np.where(np.isfinite(v), v + np.abs(v) * 1e-6 + 1e-30, v)
         found = 0
+        # a deferring step reads candidates in chunks about twice what it may compute, so that it
+        # gives up before it has built millions of them (a step from a uniform row has M^2)
+        chunk = PAIR_CHUNK if defer_over is None else int(np.clip(2 * defer_over / WORK_PER_PAIR, 1024, PAIR_CHUNK))
         for value, threshold, own_floor in ((cost, limit - floor_in, False), (reach, limit, True)):
             order = sources[np.argsort(value[sources], kind="stable")]
             counts = np.searchsorted(value[order], generous(threshold), side="right")
@@ -606,7 +621,7 @@ class LayerRelaxer:
             t0 = 0
             while t0 < len(targets):
                 done = ends[t0 - 1] if t0 else 0
-                t1 = max(t0 + 1, int(np.searchsorted(ends, done + PAIR_CHUNK, side="right")))
+                t1 = max(t0 + 1, int(np.searchsorted(ends, done + chunk, side="right")))
                 n = counts[t0:t1]
                 ti = np.repeat(np.arange(t0, t1), n)
                 a = order[np.arange(len(ti)) - np.repeat(ends[t0:t1] - n - done, n)]

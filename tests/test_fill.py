@@ -291,6 +291,28 @@ def test_the_bounding_decision_counts_no_first_step_from_a_runs_end():
     assert f._tally[0] == 1 and f.relaxer.layers == 2
 
 
+def test_a_library_that_needs_bounding_skips_the_exact_first_step_from_a_runs_end():
+    """Joins all about as good as one another: the first step's deferral is checked on the step
+    after it, and the run is bounded from its first bar, so the whole fill computes fewer exact
+    joins than that first step alone would, and still the dense programme's optimum."""
+    from core.fill import layered_shortest_path
+    from resources.synthetic_library import random_library
+    M, K = 300, 20
+    lib = random_library(M, seed=1)
+    rng = np.random.default_rng(2)
+    climax, durations = rng.random(K), np.full(K, 2.0)
+    flat = (1 + 0.01 * rng.random((M, M))).astype(np.float32)
+    graph = graph_from_matrix(flat, k=4, deep=8)
+    exact = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=False)
+    exact._new_tables(0, K, None, None, {}).extended(exact, K - 1, 1)  # the first step only
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=None)
+    plan = f.solve({})
+    assert f.bounded and f.relaxer.exact_pairs + f.reverse_relaxer().exact_pairs < exact.relaxer.exact_pairs
+    W = (0.5 * flat).astype(np.float32)
+    np.fill_diagonal(W, np.inf)
+    assert plan.total_cost == pytest.approx(layered_shortest_path(list(f.node), [W] * (K - 1))[1], rel=1e-5)
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_bounded_runs_with_widened_thresholds_keep_the_exact_constrained_optimum(seed, monkeypatch):
     """Short lists (their lower bounds far from exact), no margin: the repetition search's
