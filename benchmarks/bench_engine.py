@@ -115,8 +115,8 @@ def real_motion_library() -> Library | None:
 
 
 def cold(filler: Filler) -> Filler:
-    """The filler without its solved runs and kept rows, as a first solve finds it."""
-    for kept in (filler._runs, filler._forward, filler._backward):
+    """The filler without its solved runs, kept rows and kept bounds, as a first solve finds it."""
+    for kept in (filler._runs, filler._forward, filler._backward, filler._bounds):
         kept.clear()
     return filler
 

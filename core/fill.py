@@ -24,7 +24,10 @@ another, as in real capture) a run is bounded instead (``RunTables``): the cost
 of a feasible path is a threshold, lower bounds on the rest of the run say which
 segments a path under it can pass through at each bar, and only those are
 computed exactly. Paths under the threshold, the optimum among them, keep their
-exact cost; the dense programme's optimum is found either way.
+exact cost; the dense programme's optimum is found either way. Bounded rows hold only
+for their run, but the bound rows made from a run's end hold for any run with that end:
+those are kept, and a run is bounded toward the end whose bounds are kept (after a new
+pin, the run on its far side has them all).
 """
 from __future__ import annotations
 
@@ -123,6 +126,9 @@ class Filler:
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _forward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (a, left) -> rows of RunTables.arrive
     _backward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (b, right) -> rows of RunTables.leave
+    # (side, bar, pin) of a run's end -> {bar: (lower, listed) rows}, the bound rows RunTables._bound
+    # makes from that end's own row (``RunTables.kept_bounds``)
+    _bounds: OrderedDict = field(default_factory=OrderedDict, repr=False)
 
     def __post_init__(self) -> None:
         if self.graph is None:
@@ -181,11 +187,19 @@ class Filler:
             self._runs.move_to_end(key)
             return self._runs[key]
         tables = self._new_tables(a, b, left, right, banned)
-        # from whichever end the kept rows reach further (a new pin inside a solved run leaves one
-        # half of each new run solved already); at first, from the song's start or end when the
-        # run reaches one, the end no pin change moves
-        reach = len(tables.leave) - len(tables.arrive)
-        bar = a if reach > 0 or (reach == 0 and left is not None) else b - 1
+        if self.bounds_pay() and max(len(tables.arrive), len(tables.leave)) < b - a:
+            # bounded rows are computed from one end with bounds from the other, and only the
+            # bounds are kept: toward the end whose bounds reach further, at first toward the
+            # song's end or start when the run reaches one (the end no pin change moves)
+            left_bounds, right_bounds = (len(kept or ()) for kept in tables.kept_bounds)
+            reach = right_bounds - left_bounds
+            bar = b - 1 if reach > 0 or (reach == 0 and right is None) else a
+        else:
+            # from whichever end the kept rows reach further (a new pin inside a solved run leaves
+            # one half of each new run solved already); at first, from the song's start or end
+            # when the run reaches one
+            reach = len(tables.leave) - len(tables.arrive)
+            bar = a if reach > 0 or (reach == 0 and left is not None) else b - 1
         tables = tables.extended(self, bar, bar)
         through = tables.through(bar)
         m = int(np.argmin(through))
@@ -384,30 +398,37 @@ class Filler:
 
     def _new_tables(self, a: int, b: int, left: int | None, right: int | None,
                     banned: dict[int, set[int]]) -> "RunTables":
-        """The dynamic-programme tables of free bars a..b-1 under ``banned``, with the rows kept
-        from earlier solves (fill them further with ``RunTables.extended``). Rows from the run's
-        first bar depend only on (a, left), rows from its last only on (b, right)."""
-        def kept(store: OrderedDict, key: tuple, side: str, pin: int | None) -> list[np.ndarray]:
+        """The dynamic-programme tables of free bars a..b-1 under ``banned``, with the rows and
+        bound rows kept from earlier solves (fill them further with ``RunTables.extended``). Rows
+        from the run's first bar depend only on (a, left), rows from its last only on (b, right)."""
+        def kept(store: OrderedDict, key: tuple, new):
             if key not in store:
-                store[key] = [self.pin_edge(side, pin) if pin is not None else np.zeros(self.node.shape[1], np.float32)]
+                store[key] = new()
             store.move_to_end(key)
             return store[key]
-        tables = RunTables(a, [self.node[q] for q in range(a, b)], kept(self._forward, (a, left), "out", left),
-                           kept(self._backward, (b, right), "in", right))
+
+        def pin_row(side: str, pin: int | None) -> list[np.ndarray]:
+            return [self.pin_edge(side, pin) if pin is not None else np.zeros(self.node.shape[1], np.float32)]
+        tables = RunTables(a, [self.node[q] for q in range(a, b)], kept(self._forward, (a, left), lambda: pin_row("out", left)),
+                           kept(self._backward, (b, right), lambda: pin_row("in", right)),
+                           kept_bounds=(kept(self._bounds, ("left", a, left), dict),
+                                        kept(self._bounds, ("right", b, right), dict)))
         return tables.with_bans([(q, m) for q, ms in banned.items() if a <= q < b for m in ms])
 
     def _trim_rows(self) -> None:
-        """Drop the least recently used kept rows beyond KEPT_ROWS_BYTES."""
+        """Drop the least recently used kept rows and bound rows beyond KEPT_ROWS_BYTES."""
         budget = KEPT_ROWS_BYTES // (4 * self.node.shape[1])
-        stores = (self._forward, self._backward)
-        while sum(len(rows) for st in stores for rows in st.values()) > budget and any(stores):
-            max(stores, key=lambda st: sum(len(rows) for rows in st.values())).popitem(last=False)
+        stores = (self._forward, self._backward, self._bounds)
+        rows = lambda st: sum(len(kept) * (2 if st is self._bounds else 1) for kept in st.values())
+        while sum(map(rows, stores)) > budget and any(stores):
+            max(stores, key=rows).popitem(last=False)
 
     def bounds_pay(self) -> bool:
         """Whether exact tables should become bounded from the next step on: as ``bounded`` says,
         else once BOUND_AFTER_STEPS measured steps (``measuring``) spent more on exact joins than on the rest
         (bounding costs about two more readings of the first lists per step and saves most of
-        the exact joins, but rows it computes cannot be kept for later solves)."""
+        the exact joins, but rows it computes cannot be kept for later solves, only the bound
+        rows made from a run's end)."""
         if self.bounded is None:
             steps, exact, other = self._tally
             if steps >= BOUND_AFTER_STEPS and exact > other:
@@ -502,6 +523,12 @@ class RunTables:
     # those of them made from exact rows: bounds under any threshold (the others may come from
     # bounded rows, above the truth where a path passes this threshold, so not under a wider one)
     exact_bounds: tuple[dict, dict] = field(default_factory=lambda: ({}, {}), repr=False)
+    # the filler's store of the bound rows ``_bound`` makes from the run's first and last bar's own
+    # row, by bar ({bar: (lower, listed)}: they depend only on that end and the unbanned nodes, so
+    # a later run with that end reuses them); with ``banned`` nodes only the lower rows hold (a ban
+    # only makes paths dearer) and nothing is added
+    kept_bounds: tuple[dict | None, dict | None] = (None, None)
+    banned: bool = False
 
     @property
     def forward_to(self) -> int:
@@ -536,7 +563,8 @@ class RunTables:
             nodes[i][m] = np.inf
         bars = [q - self.first for q, _ in bans]
         return RunTables(self.first, nodes, self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)],
-                         self.threshold, dict(self.ahead), dict(self.behind), self.exact_bounds)
+                         self.threshold, dict(self.ahead), dict(self.behind), self.exact_bounds, self.kept_bounds,
+                         banned=True)
 
     def with_threshold(self, threshold: float) -> "RunTables":
         """The same run bounded by another threshold (inf: exact), from its first rows again."""
@@ -644,17 +672,26 @@ class RunTables:
             bars = range(known - 1, i - 1, -1)  # rows of leave_at(p), each from bar p + 1
             exact, nodes = self.leave_at(known), [self.nodes[p + 1] for p in bars]
             here = self.forward(i)
+            kept = self.kept_bounds[1] if known == len(self.nodes) - 1 else None  # from the end's own row
         else:
             step, rows, known = filler.relaxer, self.behind, self.forward_to
             bars = range(known + 1, i + 1)  # rows of arrive[p], each from bar p - 1
             exact, nodes = self.arrive[known], [self.nodes[p - 1] for p in bars]
             here = self.nodes[i] + self.leave_at(i)
+            kept = self.kept_bounds[0] if known == 0 else None
         if not bars:  # the exact rows from the other end reach bar i: its optimum is known
             cost = float(np.min(here + (self.leave_at(i) if direction > 0 else self.arrive[i])))
         else:
             low = high = exact
             for p, node in zip(bars, nodes):
-                rows[p], high = step.lower(node + low), step.listed(node + high)
+                pair = kept.get(self.first + p) if kept is not None else None
+                if pair is None:
+                    pair = step.lower(node + low), step.listed(node + high)
+                    if kept is not None and not self.banned:
+                        kept[self.first + p] = pair
+                elif self.banned:  # the unbanned listed paths may pass a ban
+                    pair = pair[0], step.listed(node + high)
+                rows[p], high = pair
                 low = rows[p]
             self.exact_bounds = (dict(self.ahead), dict(self.behind))
             walk = list(bars)[::-1][1:] + [known]  # the bars after i, in walking order

@@ -313,6 +313,39 @@ def test_a_library_that_needs_bounding_skips_the_exact_first_step_from_a_runs_en
     assert plan.total_cost == pytest.approx(layered_shortest_path(list(f.node), [W] * (K - 1))[1], rel=1e-5)
 
 
+def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps(monkeypatch):
+    """Bounded runs keep the bound rows made from each end's own row: after a new pin on bar 5, the
+    run from it to the song's end is bounded with the rows the first fill made from that end, so
+    only the new run of bars 0-4 makes lower-bound rows, where a fresh filler makes them for both
+    runs; the optimum is the same, the dense programme's."""
+    from core.fill import layered_shortest_path
+    from core.transitions import LayerRelaxer
+    from resources.synthetic_library import random_library
+    M, K = 300, 24
+    lib = random_library(M, seed=3)
+    rng = np.random.default_rng(4)
+    climax, durations = rng.random(K), np.full(K, 2.0)
+    flat = (1 + 0.01 * rng.random((M, M))).astype(np.float32)
+    graph = graph_from_matrix(flat, k=4, deep=8)
+    calls = []
+    lower = LayerRelaxer.lower
+    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
+    session = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
+    session.solve({})
+    calls.clear()
+    plan = session.solve({5: 7})
+    refill = len(calls)
+    calls.clear()
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True).solve({5: 7})
+    assert refill <= 4 < 4 + (K - 7) <= len(calls)  # a run of n bars bounded from one end: n - 1 rows
+    assert plan.total_cost == pytest.approx(fresh.total_cost, rel=1e-6)
+    W = (0.5 * flat).astype(np.float32)
+    np.fill_diagonal(W, np.inf)
+    node = list(session.node.copy())
+    node[5] = np.where(np.arange(M) == 7, session.node[5], np.inf).astype(np.float32)
+    assert plan.total_cost == pytest.approx(layered_shortest_path(node, [W] * (K - 1))[1], rel=1e-5)
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_bounded_runs_with_widened_thresholds_keep_the_exact_constrained_optimum(seed, monkeypatch):
     """Short lists (their lower bounds far from exact), no margin: the repetition search's
