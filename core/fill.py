@@ -617,7 +617,7 @@ class RunTables:
                 self._bound(filler, i - direction, direction)
         if not self.bounded:  # no feasible path to bound with: exact for good
             return step.relax(cost, needed)
-        rest = self._lower_leave(backward, i) if direction > 0 else self._lower_arrive(forward, i)
+        rest = self._lower_leave(filler, i) if direction > 0 else self._lower_arrive(filler, i)
         return step.relax(cost, needed, within=self.threshold - self.nodes[i] - rest)
 
     def _next_step_defers(self, filler: "Filler", step: LayerRelaxer, cost: np.ndarray, after: int) -> bool:
@@ -634,26 +634,38 @@ class RunTables:
             return True
         return False
 
-    def _lower_leave(self, backward: LayerRelaxer, i: int) -> np.ndarray:
+    def _lower_leave(self, filler: "Filler", i: int) -> np.ndarray:
         """A lower bound on leave_at(i): the row itself where computed (a bounded row is above the
-        true one only where the path through it passes the threshold), else ``lower`` steps back
-        from the last computed row."""
+        true one only where the path through it passes the threshold), else a lower-bound row.
+        Bounded tables whose lower bounds on arrive reach bar i take their backward rows on to
+        it instead (a bounded step reads a few segments' joins, a ``lower`` row every listed
+        join); otherwise ``lower`` steps back from the last computed row."""
         if i >= self.backward_from:
+            return self.leave_at(i)
+        if i in self.ahead:
+            return self.ahead[i]
+        if self.bounded and all(p in self.behind for p in range(i, self.backward_from) if p > self.forward_to):
+            self.extended(filler, self.first + i, self.first + self.forward_to)
             return self.leave_at(i)
         j = next((p for p in range(i, self.backward_from) if p in self.ahead), self.backward_from)
         row = self.ahead[j] if j in self.ahead else self.leave_at(j)
         for p in range(j - 1, i - 1, -1):
-            row = self.ahead[p] = backward.lower(self.nodes[p + 1] + row)
+            row = self.ahead[p] = filler.reverse_relaxer().lower(self.nodes[p + 1] + row)
         return row
 
-    def _lower_arrive(self, forward: LayerRelaxer, i: int) -> np.ndarray:
+    def _lower_arrive(self, filler: "Filler", i: int) -> np.ndarray:
         """A lower bound on arrive[i], as ``_lower_leave`` from the other end."""
         if i <= self.forward_to:
+            return self.arrive[i]
+        if i in self.behind:
+            return self.behind[i]
+        if self.bounded and all(p in self.ahead for p in range(self.forward_to + 1, i + 1) if p < self.backward_from):
+            self.extended(filler, self.first + self.backward_from, self.first + i)
             return self.arrive[i]
         j = next((p for p in range(i, self.forward_to, -1) if p in self.behind), self.forward_to)
         row = self.behind[j] if j in self.behind else self.arrive[j]
         for p in range(j + 1, i + 1):
-            row = self.behind[p] = forward.lower(row + self.nodes[p - 1])
+            row = self.behind[p] = filler.relaxer.lower(row + self.nodes[p - 1])
         return row
 
     def _bound(self, filler: "Filler", i: int, direction: int) -> None:

@@ -52,6 +52,9 @@ PAIR_CHUNK = 1 << 22  # candidate joins tested at a time by the last stage of a 
 # the work of a layer step, counted in listed joins read by its first stage (about 2.5 ns each on
 # this machine): a step's fixed cost, a join read by the second stage, an exact join of the third
 WORK_PER_STEP, WORK_PER_DEEP_JOIN, WORK_PER_PAIR = 20_000, 3, 400
+# the fixed cost of a step ``within`` a limit: its few segments are read by a dozen more array
+# operations of their own (about 0.2 ms, measured in the repetition search of a 2,000-segment session)
+WORK_PER_BOUNDED_STEP = 100_000
 PARALLEL_JOINS = 1 << 18  # a layer stage reading more listed joins than this reads them on every core
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
@@ -519,7 +522,7 @@ class LayerRelaxer:
                 targets = targets[needed[targets]]
             best = np.full(len(cost), np.inf, np.float32)
             best[targets] = first.minimum(cost, targets)
-            self.work += WORK_PER_STEP + int((first.starts[targets + 1] - first.starts[targets]).sum())
+            self.work += WORK_PER_BOUNDED_STEP + int((first.starts[targets + 1] - first.starts[targets]).sum())
             if first.complete:
                 best[targets[best[targets] > within[targets]]] = np.inf
                 return best
