@@ -346,6 +346,34 @@ def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps(monkeypatch
     assert plan.total_cost == pytest.approx(layered_shortest_path(node, [W] * (K - 1))[1], rel=1e-5)
 
 
+@pytest.mark.parametrize("bounded_toward", ["start", "end"])
+def test_widened_tables_take_rows_on_where_the_bounds_from_the_other_end_reach(bounded_toward, monkeypatch):
+    """Tables bounded from one end, widened: the rows of a middle bar need rows from both ends,
+    and where the lower bounds from one end reach, the rows from the other are taken on to the
+    bar instead of computing lower-bound rows. The run's cost through that bar is the exact
+    tables' wherever it is under the threshold, and above it elsewhere."""
+    from core.transitions import LayerRelaxer, build_graph
+    from resources.synthetic_library import random_library
+    lib, K = random_library(150, seed=5), 12
+    graph = build_graph(lib.features, k=3, deep=6)
+    climax, durations = np.random.default_rng(6).random(K), np.full(K, 2.0)
+    f, exact = (Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=b)
+                for b in (True, False))
+    tables = f._new_tables(0, K, None, 5, {})
+    bar = 0 if bounded_toward == "start" else K - 1  # the rows run toward that bar
+    tables.extended(f, bar, bar)
+    best = float(tables.through(bar).min())
+    calls = []
+    lower = LayerRelaxer.lower
+    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
+    wide = tables.with_threshold(best * 1.2).extended(f, 6, 6)
+    reference = exact._new_tables(0, K, None, 5, {}).extended(exact, 6, 6).through(6)
+    under = reference <= wide.threshold
+    assert under.sum() > 1 and not calls
+    np.testing.assert_allclose(wide.through(6)[under], reference[under], rtol=1e-6)
+    assert (wide.through(6)[~under] > wide.threshold).all()
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_bounded_runs_with_widened_thresholds_keep_the_exact_constrained_optimum(seed, monkeypatch):
     """Short lists (their lower bounds far from exact), no margin: the repetition search's
