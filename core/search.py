@@ -25,6 +25,7 @@ DEFAULT_COUNT = 6
 MIN_COUNT, MAX_COUNT = 4, 8
 DEFAULT_RHO = 0.5
 LAZY_BLOCK = 512  # segments scored exactly at a time while looking for a pick
+SORTED_FIRST = 4 * LAZY_BLOCK  # segments put in order of their bound before the picks (more only if read)
 
 
 def tau(round_index: int) -> float:
@@ -76,11 +77,14 @@ def search_round(lib: Library, rel: np.ndarray, shown: list[int], liked: list[in
     # order of that bound, until no later block can win (a lazy greedy; the same picks, ties
     # to the lowest index as argmax would, without a pass over all M segments per pick).
     bound = np.where(open_, rho * rel + (1 - rho) * (t * min_d + (1 - t) * like_sim), -np.inf)
-    order = np.argsort(-bound, kind="stable")[:int(open_.sum())]
+    n_open = int(open_.sum())
+    order = by_bound(bound, min(n_open, SORTED_FIRST))
     picks, scores = [], []
     for _ in range(count):
         best, best_score = -1, -np.inf
-        for start in range(0, len(order), LAZY_BLOCK):
+        for start in range(0, n_open, LAZY_BLOCK):
+            if start >= len(order):
+                order = by_bound(bound, n_open, order)
             if bound[order[start]] < best_score:
                 break
             block = order[start:start + LAZY_BLOCK]
@@ -101,6 +105,19 @@ def search_round(lib: Library, rel: np.ndarray, shown: list[int], liked: list[in
         scores.append(best_score)
         open_[best] = False
     return SearchResult(picks, round_index, t, diversity(lib, picks), scores)
+
+
+def by_bound(bound: np.ndarray, n: int, first: np.ndarray | None = None) -> np.ndarray:
+    """[n] the segments of the n highest ``bound``, highest first (a full sort of M costs more than
+    a round's picks: only the first blocks are usually read). ``first``, the result for fewer,
+    stays its prefix."""
+    if first is None:
+        top = np.argpartition(-bound, n - 1)[:n] if n < len(bound) else np.arange(len(bound))
+        return top[np.argsort(-bound[top], kind="stable")]
+    rest = np.ones(len(bound), bool)
+    rest[first] = False
+    rest = np.flatnonzero(rest)
+    return np.concatenate([first, rest[np.argsort(-bound[rest], kind="stable")][:n - len(first)]])
 
 
 def diversity(lib: Library, segments: list[int]) -> float:

@@ -109,12 +109,14 @@ def test_disallowed_segments_are_never_shown(demo_library):
     assert sorted(r.candidates) == [0, 1, 2, 3, 4]
 
 
+@pytest.mark.parametrize("sorted_first", [16, 2048])  # 16: the order is extended as the scan reads past it
 @pytest.mark.parametrize("k, shown, liked", [(0, [], []), (2, [3, 40, 77, 5, 9], [40, 9]), (12, [1, 2], [2])])
-def test_the_lazy_greedy_over_many_blocks_picks_what_equation_1_picks(monkeypatch, k, shown, liked):
+def test_the_lazy_greedy_over_many_blocks_picks_what_equation_1_picks(monkeypatch, k, shown, liked, sorted_first):
     import core.search
     from resources.synthetic_library import random_library
     lib = random_library(600, seed=k)
     monkeypatch.setattr(core.search, "LAZY_BLOCK", 16)  # many blocks, so the bound must stop the scan
+    monkeypatch.setattr(core.search, "SORTED_FIRST", sorted_first)
     rel = np.random.default_rng(k).random(len(lib))
     r = search_round(lib, rel, shown, liked, k, count=8, rho=0.4)
     picks, scores = greedy_eq1(lib, rel, shown, liked, k, 8, 0.4)
