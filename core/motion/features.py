@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
+from ..peaks import find_peaks
+
 UP = np.array([0.0, 1.0, 0.0])
 
 # Per-joint weights alpha_i of the intensity W(f) = sum_i alpha_i |x_i'(f)|: the
@@ -98,6 +100,4 @@ def kinematic_beats(positions: np.ndarray, fps: float, scale: float, smooth: flo
     """
     speed = mean_speed(positions, fps, scale, smooth)
     depth = prominence * max(float(np.percentile(speed, 95)), 1e-9)
-    from scipy.signal import find_peaks  # here: importing scipy.signal takes a second
-    frames, _ = find_peaks(-speed, distance=max(1, int(round(spacing * fps))), prominence=depth)
-    return frames
+    return find_peaks(-speed, distance=max(1, int(round(spacing * fps))), prominence=depth)

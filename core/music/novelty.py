@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import median_filter
 
+from ..peaks import find_peaks
+
 KERNEL = 64          # frames: 4 s at 16 frames/s
 DELTA = 0.05         # absolute part of the threshold (see novelty_curve for the curve's scale)
 LAMBDA = 1.0         # weight of the local median
@@ -86,8 +88,7 @@ def novelty_boundaries(curve: np.ndarray, rate: float, delta: float = DELTA, lam
     if len(curve) < 3:
         return np.array([])
     threshold = delta + lam * median_filter(curve, size=max(1, int(window)), mode="nearest")
-    from scipy.signal import find_peaks  # here: importing scipy.signal takes a second
-    peaks, _ = find_peaks(curve, distance=max(1, int(round(min_gap * rate))))
+    peaks = find_peaks(curve, distance=max(1, int(round(min_gap * rate))))
     peaks = peaks[curve[peaks] > threshold[peaks]]
     return peaks / rate
 
