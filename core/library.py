@@ -74,10 +74,10 @@ class StoredMotion(Motion):
     def root_pos(self) -> np.ndarray:
         return self._root if self._translations is None else self._translations[:, 0]
 
-    def frames(self, start: int, stop: int) -> Motion:
+    def frames(self, start: int, stop: int, step: int = 1) -> Motion:
         if self._translations is not None:
-            return super().frames(start, stop)
-        return StoredMotion(self.skeleton, self.fps, self.rotations[start:stop], root=self._root[start:stop])
+            return super().frames(start, stop, step)
+        return StoredMotion(self.skeleton, self.fps, self.rotations[start:stop:step], root=self._root[start:stop:step])
 
 
 @dataclass

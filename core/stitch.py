@@ -310,8 +310,9 @@ def library_standing(lib: Library) -> np.ndarray:
     if standing is None:
         motions = [d.motion for d in lib.dances]
         step = max(1, int(np.ceil(sum(m.n_frames for m in motions) / STANDING_FRAMES)))
-        rot = np.concatenate([np.asarray(m.rotations[::step]) for m in motions])
-        trans = np.concatenate([np.asarray(m.translations[::step]) for m in motions])
+        motions = [m.frames(0, m.n_frames, step) for m in motions]  # a stored dance makes only these frames
+        rot = np.concatenate([np.asarray(m.rotations) for m in motions])
+        trans = np.concatenate([np.asarray(m.translations) for m in motions])
         standing = standing_heights(joint_positions(Motion(lib.skeleton, lib.fps, rot, trans)), lib.roles)
         lib._standing = standing
     return standing

@@ -159,6 +159,18 @@ def test_opening_a_library_maps_its_motion_and_reads_a_dance_only_when_used(tmp_
     assert np.allclose(joint_positions(motion), joint_positions(built.dances[0].motion), atol=1e-3)
 
 
+def test_every_nth_frame_of_a_stored_dance_is_made_without_reading_the_rest(tmp_path, demo_library):
+    write_bvh(tmp_path / "one.bvh", demo_library.dances[0].motion)
+    built = build_library(tmp_path, bpm=100, use_cache=False)
+    save_library(tmp_path / "lib.choreolib", built)
+    motion = load_library(tmp_path / "lib.choreolib").dances[0].motion
+    sampled = motion.frames(5, motion.n_frames, 7)
+    assert motion._translations is None and sampled.n_frames == len(range(5, motion.n_frames, 7))
+    expected = built.dances[0].motion.frames(5, motion.n_frames, 7)
+    assert np.allclose(sampled.translations, expected.translations, atol=1e-4)
+    assert np.allclose(joint_positions(sampled), joint_positions(expected), atol=1e-3)
+
+
 def test_a_library_file_with_motion_missing_is_refused_not_shortened(tmp_path, demo_library):
     write_bvh(tmp_path / "one.bvh", demo_library.dances[0].motion)
     save_library(tmp_path / "lib.choreolib", build_library(tmp_path, bpm=100, use_cache=False))

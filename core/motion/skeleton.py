@@ -98,5 +98,5 @@ class Motion:
     def root_pos(self) -> np.ndarray:
         return self.translations[:, 0]
 
-    def frames(self, start: int, stop: int) -> "Motion":
-        return replace(self, rotations=self.rotations[start:stop], translations=self.translations[start:stop])
+    def frames(self, start: int, stop: int, step: int = 1) -> "Motion":
+        return replace(self, rotations=self.rotations[start:stop:step], translations=self.translations[start:stop:step])
