@@ -230,27 +230,38 @@ def test_a_branch_of_the_repetition_search_is_the_run_solved_again_with_its_ban(
         assert f.plan_of(segments).total_cost == pytest.approx(f.plan_of(expected).total_cost, rel=1e-6)
 
 
+def flat_joins(M, K, seed):
+    """A library whose joins all cost about the same (1 to 1.01 of one another, as real capture's
+    nearly do) and a song for it: (library, climax [K], bar durations [K], join costs [M, M],
+    their transition graph with short lists)."""
+    from resources.synthetic_library import random_library
+    lib = random_library(M, seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    climax, durations = rng.random(K), np.full(K, 2.0)
+    flat = (1 + 0.01 * rng.random((M, M))).astype(np.float32)
+    return lib, climax, durations, flat, graph_from_matrix(flat, k=4, deep=8)
+
+
+def dense_optimum(node, joins, beta=0.5):
+    """The dense programme's least cost over the node rows [K, M] with joins beta ``joins``."""
+    from core.fill import layered_shortest_path
+    W = (beta * joins).astype(np.float32)
+    np.fill_diagonal(W, np.inf)
+    return layered_shortest_path(list(node), [W] * (len(node) - 1))[1]
+
+
 def test_runs_are_bounded_where_exact_joins_would_take_most_of_the_work():
     """Joins all about as good as one another (as in real libraries): the lists prove little, so
     the filler bounds its runs, computes far fewer exact joins, and finds the same optimum as the
     dense programme. Sharp joins: it keeps exact rows."""
     from core.connect import connect_cost_matrix
-    from core.fill import layered_shortest_path
-    from resources.synthetic_library import random_library
-    M, K = 300, 20
-    lib = random_library(M, seed=1)
-    rng = np.random.default_rng(2)
-    climax, durations = rng.random(K), np.full(K, 2.0)
-    flat = (1 + 0.01 * rng.random((M, M))).astype(np.float32)
-    runs = {b: Filler(lib, climax, durations, graph=graph_from_matrix(flat, k=4, deep=8), repeat_window=1,
-                      repeat_run=0, bounded=b) for b in (None, False)}
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=1)
+    runs = {b: Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=b)
+            for b in (None, False)}
     plans = {b: f.solve({}) for b, f in runs.items()}
     assert runs[None].bounds_pay()
     assert runs[None].relaxer.exact_pairs < 0.5 * runs[False].relaxer.exact_pairs
-    W = (0.5 * flat).astype(np.float32)
-    np.fill_diagonal(W, np.inf)
-    _, cost = layered_shortest_path([runs[None].node[q] for q in range(K)], [W] * (K - 1))
-    assert plans[None].total_cost == pytest.approx(cost, rel=1e-5)
+    assert plans[None].total_cost == pytest.approx(dense_optimum(runs[None].node, flat), rel=1e-5)
     f = lib.features
     sharp = graph_from_matrix(connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate), k=32)
     exact = Filler(lib, climax, durations, graph=sharp, repeat_window=1, repeat_run=0)
@@ -295,22 +306,14 @@ def test_a_library_that_needs_bounding_skips_the_exact_first_step_from_a_runs_en
     """Joins all about as good as one another: the first step's deferral is checked on the step
     after it, and the run is bounded from its first bar, so the whole fill computes fewer exact
     joins than that first step alone would, and still the dense programme's optimum."""
-    from core.fill import layered_shortest_path
-    from resources.synthetic_library import random_library
-    M, K = 300, 20
-    lib = random_library(M, seed=1)
-    rng = np.random.default_rng(2)
-    climax, durations = rng.random(K), np.full(K, 2.0)
-    flat = (1 + 0.01 * rng.random((M, M))).astype(np.float32)
-    graph = graph_from_matrix(flat, k=4, deep=8)
+    K = 20
+    lib, climax, durations, flat, graph = flat_joins(300, K, seed=1)
     exact = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=False)
     exact._new_tables(0, K, None, None, {}).extended(exact, K - 1, 1)  # the first step only
     f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=None)
     plan = f.solve({})
     assert f.bounded and f.relaxer.exact_pairs + f.reverse_relaxer().exact_pairs < exact.relaxer.exact_pairs
-    W = (0.5 * flat).astype(np.float32)
-    np.fill_diagonal(W, np.inf)
-    assert plan.total_cost == pytest.approx(layered_shortest_path(list(f.node), [W] * (K - 1))[1], rel=1e-5)
+    assert plan.total_cost == pytest.approx(dense_optimum(f.node, flat), rel=1e-5)
 
 
 def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps(monkeypatch):
@@ -318,15 +321,9 @@ def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps(monkeypatch
     run from it to the song's end is bounded with the rows the first fill made from that end, so
     only the new run of bars 0-4 makes lower-bound rows, where a fresh filler makes them for both
     runs; the optimum is the same, the dense programme's."""
-    from core.fill import layered_shortest_path
     from core.transitions import LayerRelaxer
-    from resources.synthetic_library import random_library
     M, K = 300, 24
-    lib = random_library(M, seed=3)
-    rng = np.random.default_rng(4)
-    climax, durations = rng.random(K), np.full(K, 2.0)
-    flat = (1 + 0.01 * rng.random((M, M))).astype(np.float32)
-    graph = graph_from_matrix(flat, k=4, deep=8)
+    lib, climax, durations, flat, graph = flat_joins(M, K, seed=3)
     calls = []
     lower = LayerRelaxer.lower
     monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
@@ -339,11 +336,9 @@ def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps(monkeypatch
     fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True).solve({5: 7})
     assert refill <= 4 < 4 + (K - 7) <= len(calls)  # a run of n bars bounded from one end: n - 1 rows
     assert plan.total_cost == pytest.approx(fresh.total_cost, rel=1e-6)
-    W = (0.5 * flat).astype(np.float32)
-    np.fill_diagonal(W, np.inf)
-    node = list(session.node.copy())
-    node[5] = np.where(np.arange(M) == 7, session.node[5], np.inf).astype(np.float32)
-    assert plan.total_cost == pytest.approx(layered_shortest_path(node, [W] * (K - 1))[1], rel=1e-5)
+    node = session.node.copy()
+    node[5, np.arange(M) != 7] = np.inf  # the pin
+    assert plan.total_cost == pytest.approx(dense_optimum(node, flat), rel=1e-5)
 
 
 @pytest.mark.parametrize("bounded_toward", ["start", "end"])
