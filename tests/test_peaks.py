@@ -40,3 +40,20 @@ def test_prominence_is_the_height_above_the_higher_of_the_two_lowest_sides():
 def test_of_peaks_closer_than_the_distance_the_highest_are_kept_first():
     x = np.array([0, 5, 0, 6, 0, 7, 0, 1, 0, 8, 0], float)  # peaks 1, 3, 5, 7, 9
     np.testing.assert_array_equal(find_peaks(x, distance=3), [1, 5, 9])
+
+
+def test_the_kinematic_beats_of_real_captures_are_scipys(shared_bvh_dir):
+    """Every shared real capture: the smoothed joint speed's minima, as the quality report finds
+    them, are the ones scipy finds with the same distance and prominence."""
+    from core.motion.bvh import read_bvh
+    from core.motion.features import kinematic_beats, mean_speed
+    from core.motion.kinematics import joint_positions
+    files = sorted(shared_bvh_dir.glob("*/*.bvh"))
+    assert files
+    for path in files:
+        motion = read_bvh(path)
+        positions, scale = joint_positions(motion), motion.skeleton.scale()
+        speed = mean_speed(positions, motion.fps, scale)
+        depth = 0.05 * max(float(np.percentile(speed, 95)), 1e-9)
+        expected, _ = scipy_find_peaks(-speed, distance=max(1, int(round(0.1 * motion.fps))), prominence=depth)
+        np.testing.assert_array_equal(kinematic_beats(positions, motion.fps, scale), expected, err_msg=path.name)
