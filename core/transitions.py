@@ -55,6 +55,11 @@ WORK_PER_STEP, WORK_PER_DEEP_JOIN, WORK_PER_PAIR = 20_000, 3, 400
 # the fixed cost of a step ``within`` a limit: its few segments are read by a dozen more array
 # operations of their own (about 0.2 ms, measured in the repetition search of a 2,000-segment session)
 WORK_PER_BOUNDED_STEP = 100_000
+# joins into each segment the ``listed`` step reads (its own cheapest): a bounded run's threshold is
+# the cost of the path they allow, as good with 32 as with the 128 first lists of a 20,000-segment
+# library, and a quarter of the reading there (measured by ``benchmarks/bench_cli.py``); fewer
+# makes the threshold of a real 2,000-segment library loose enough to double the fill's time
+LISTED_DEPTH = 32
 PARALLEL_JOINS = 1 << 18  # a layer stage reading more listed joins than this reads them on every core
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
@@ -484,6 +489,7 @@ class LayerRelaxer:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
         self._second: ListedJoins | None = None
+        self._own: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def second(self) -> ListedJoins:
@@ -563,9 +569,17 @@ class LayerRelaxer:
         return targets[~beyond & (listed > bound)]
 
     def listed(self, cost: np.ndarray) -> np.ndarray:
-        """[M] an upper bound on ``relax(cost)``: the least over B's first listed joins alone."""
-        self.work += WORK_PER_STEP + len(self.first.src)
-        return self.first.minimum(np.asarray(cost, np.float32))
+        """[M] an upper bound on ``relax(cost)``: the least over B's LISTED_DEPTH cheapest joins in
+        (the cost of a feasible step, which is all a threshold needs)."""
+        if self._own is None:
+            g = self.graph
+            depth = min(LISTED_DEPTH, g.pred.shape[1])
+            src = g.pred[:, :depth].astype(np.intp).ravel()
+            self._own = src, (self.beta * g.pred_cost[:, :depth]).astype(np.float32).ravel(), \
+                np.arange(0, len(src), depth)
+        src, weight, starts = self._own
+        self.work += WORK_PER_STEP + len(src)
+        return least_per_group(np.asarray(cost, np.float32), src, weight, starts)
 
     def lower(self, cost: np.ndarray) -> np.ndarray:
         """[M] a lower bound on ``relax(cost)``: the least over B's deep listed joins and the deep
