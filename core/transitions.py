@@ -489,7 +489,7 @@ class LayerRelaxer:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
         self._second: ListedJoins | None = None
-        self._own: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._own: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
     def second(self) -> ListedJoins:
@@ -568,31 +568,37 @@ class LayerRelaxer:
         best[targets[beyond]] = np.inf
         return targets[~beyond & (listed > bound)]
 
+    def own_joins(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """B's ``depth`` cheapest joins in, as groups: src, w and starts (made once per depth)."""
+        if depth not in self._own:
+            g = self.graph
+            src = g.pred[:, :depth].astype(np.intp).ravel()
+            weight = (self.beta * g.pred_cost[:, :depth]).astype(np.float32).ravel()
+            self._own[depth] = src, weight, np.arange(0, len(src), depth)
+        return self._own[depth]
+
     def listed(self, cost: np.ndarray) -> np.ndarray:
         """[M] an upper bound on ``relax(cost)``: the least over B's LISTED_DEPTH cheapest joins in
         (the cost of a feasible step, which is all a threshold needs)."""
-        if self._own is None:
-            g = self.graph
-            depth = min(LISTED_DEPTH, g.pred.shape[1])
-            src = g.pred[:, :depth].astype(np.intp).ravel()
-            self._own = src, (self.beta * g.pred_cost[:, :depth]).astype(np.float32).ravel(), \
-                np.arange(0, len(src), depth)
-        src, weight, starts = self._own
+        src, weight, starts = self.own_joins(min(LISTED_DEPTH, self.graph.pred.shape[1]))
         self.work += WORK_PER_STEP + len(src)
         return least_per_group(np.asarray(cost, np.float32), src, weight, starts)
 
     def lower(self, cost: np.ndarray) -> np.ndarray:
-        """[M] a lower bound on ``relax(cost)``: the least over B's deep listed joins and the deep
-        lists' bound over the rest (every listed join read, no exact join: the deep floors make
-        bounds far tighter than the first lists', which a bounded search adds up over many bars)."""
+        """[M] a lower bound on ``relax(cost)``: the least over B's deep list of joins in, and for
+        every other A, cost[A] plus the deepest listed join (no join B's list leaves out is
+        cheaper). No exact join, and only B's own list read, not the A listing B (a third more
+        joins): the bounds are a little looser there, and the rows a bounded run chains over
+        every bar about a third cheaper (a real 2,000-segment fill 0.19 to 0.13 s, a 19,000-segment
+        one 1.1 to 0.64 s, in ``benchmarks/bench_engine.py`` and ``bench_cli.py``)."""
         cost = np.asarray(cost, np.float32)
-        low = self.first.minimum(cost)
-        self.work += WORK_PER_STEP + len(self.first.src)
-        if self.first.complete:
+        depth = self.graph.pred.shape[1]
+        src, weight, starts = self.own_joins(depth)
+        self.work += WORK_PER_STEP + len(src)
+        low = least_per_group(cost, src, weight, starts)
+        if self.graph.complete:
             return low
-        np.minimum(low, self.second.minimum(cost), out=low)
-        self.work += WORK_PER_DEEP_JOIN * len(self.second.src)
-        return low if self.second.complete else np.minimum(low, self.second.bound(cost), out=low)
+        return np.minimum(low, np.min(cost) + weight[depth - 1::depth], out=low)
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
         """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first
