@@ -27,7 +27,9 @@ The same lists bound a step from both sides without any exact join (``lower``,
 ``listed``), which is what a bounded run of ``core.fill`` needs: when every join
 is about as good as any other, the floors prove little and the third stage would
 compute millions of joins; a limit per segment (``within``) then lets a step
-compute only the segments a path under the run's threshold can pass through.
+compute only the segments a path under the run's threshold can pass through. Such a
+run's rows are finite for a few dozen segments only, so its steps read forward, along
+those segments' successor lists, rather than along every target's list.
 """
 from __future__ import annotations
 
@@ -55,6 +57,10 @@ WORK_PER_STEP, WORK_PER_DEEP_JOIN, WORK_PER_PAIR = 20_000, 3, 400
 # the fixed cost of a step ``within`` a limit: its few segments are read by a dozen more array
 # operations of their own (about 0.2 ms, measured in the repetition search of a 2,000-segment session)
 WORK_PER_BOUNDED_STEP = 100_000
+# a bounded step from a row of few finite entries (``LayerRelaxer._pushed``): its fixed cost, per
+# segment of the library (a few passes over the row) and per successor-list join read forward
+# (scattered into the row); measured at 2,250 and 20,000 segments
+WORK_PER_PUSHED_STEP, WORK_PER_PUSHED_SEGMENT, WORK_PER_PUSHED_JOIN = 10_000, 4, 3
 # joins into each segment the ``listed`` step reads (its own cheapest): a bounded run's threshold is
 # the cost of the path they allow, as good with 32 as with the 128 first lists of a 20,000-segment
 # library, and a quarter of the reading there (measured by ``benchmarks/bench_cli.py``); fewer
@@ -490,6 +496,7 @@ class LayerRelaxer:
         self.first = ListedJoins(g, g.k, self.beta)
         self._second: ListedJoins | None = None
         self._own: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._succ_weight: np.ndarray | None = None  # beta C_connect of the successor lists, for ``_pushed``
 
     @property
     def second(self) -> ListedJoins:
@@ -522,6 +529,9 @@ class LayerRelaxer:
                 return best
             open_ = np.flatnonzero(best > first.bound(cost) if needed is None else (best > first.bound(cost)) & needed)
         else:
+            sources = np.flatnonzero(cost < np.inf)
+            if len(sources) * self.graph.succ.shape[1] <= len(first.src):
+                return self._pushed(cost, sources, needed, within)
             # no join into B is cheaper than its cheapest: most B of a bounded search are not read at all
             targets = np.flatnonzero(np.min(cost) + first.least_in <= within)
             if needed is not None:
@@ -556,6 +566,54 @@ class LayerRelaxer:
                 self.exact_work += self.work - work
             if within is not None:
                 best[open_[best[open_] > within[open_]]] = np.inf
+        return best
+
+    def _pushed(self, cost: np.ndarray, sources: np.ndarray, needed: np.ndarray | None,
+                within: np.ndarray) -> np.ndarray:
+        """``relax(cost, needed, within)`` from a row whose only finite entries are ``sources`` (a
+        bounded run's rows: a few dozen of thousands), read forward along the sources' deep
+        successor lists rather than backward along every target's list.
+
+        A join a source A does not list costs at least its deepest listed one, so no B is
+        reached by one cheaper than c* = min_A cost[A] + w_deep(A): B whose listed least is at
+        most c* is exact, B whose least and c* both pass within[B] are inf, and the rest get
+        the exact joins from the sources whose cost[A] + w_deep(A) stays under both.
+        """
+        g = self.graph
+        if self._succ_weight is None:
+            self._succ_weight = (self.beta * g.succ_cost).astype(np.float32)
+        weight = self._succ_weight[sources]  # [S, deep]
+        best = np.full(len(cost), np.inf, np.float32)
+        np.minimum.at(best, g.succ[sources].ravel(), (cost[sources, None] + weight).ravel())
+        self.work += (WORK_PER_PUSHED_STEP + WORK_PER_PUSHED_SEGMENT * len(cost)
+                      + WORK_PER_PUSHED_JOIN * weight.size)
+        if g.complete:
+            best[best > within] = np.inf
+            return best
+        reach = cost[sources] + weight[:, -1]  # no join A leaves out is cheaper
+        floor = float(reach.min()) if len(reach) else np.inf
+        keep = np.minimum(best, floor) <= within
+        if needed is not None:
+            keep &= needed
+        best[~keep] = np.inf
+        open_ = np.flatnonzero(keep & (best > floor))
+        if len(open_):
+            self.deep += len(open_)
+            self.fallbacks += len(open_)
+            self.fallback_layers += 1
+            limit = np.minimum(best[open_], within[open_])
+            order = np.argsort(reach, kind="stable")
+            # float32 rounding: the prefixes reach a hair further, and the exact joins decide
+            counts = np.searchsorted(reach[order], limit + np.abs(limit) * 1e-6 + 1e-30, side="right")
+            ends = np.cumsum(counts)
+            b = np.repeat(open_, counts)
+            a = sources[order[np.arange(len(b)) - np.repeat(ends - counts, counts)]]
+            w = (self.beta * g.pair_costs(a, b)).astype(np.float32)
+            w[a == b] = np.inf
+            self.exact_pairs += len(a)
+            self.work += WORK_PER_PAIR * len(a)
+            np.minimum.at(best, b, cost[a] + w)
+            best[open_[best[open_] > within[open_]]] = np.inf
         return best
 
     @staticmethod

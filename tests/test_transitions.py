@@ -134,11 +134,15 @@ def test_the_bound_proves_most_steps_when_joins_are_sharp():
     assert relaxer.fallbacks < 0.05 * 500
 
 
-def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above():
+@pytest.mark.parametrize("sources", [250, 12])  # every segment reached, or a bounded run's few
+def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above(sources):
     f = random_library(250, seed=3).features
     relaxer = LayerRelaxer(build_graph(f, k=3, deep=6), beta=0.5)
     rng = np.random.default_rng(4)
-    cost = (rng.random(250) * 3).astype(np.float32)
+    cost = np.full(250, np.inf, np.float32)
+    cost[rng.permutation(250)[:sources]] = rng.random(sources) * 3
+    # a row of few finite entries is read forward along their successor lists
+    assert (sources * 6 <= len(relaxer.first.src)) == (sources < 250)
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
     within = (exact + rng.normal(0, 0.05, 250)).astype(np.float32)  # half the limits just under the minimum
     best = relaxer.relax(cost, within=within)
@@ -146,6 +150,7 @@ def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above():
     np.testing.assert_allclose(best[finite], exact[finite], rtol=1e-6)  # what it gives is exact
     assert finite[exact <= within * (1 - 1e-6)].all()  # and it gives all it must
     assert 0.3 < finite.mean() < 0.8
+    assert relaxer.exact_pairs > 0  # the short lists leave joins to compute: the exact fall-back ran
 
 
 def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
