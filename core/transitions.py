@@ -434,7 +434,13 @@ class ListedJoins:
         return least_per_group(cost, self.src, self.weight, offsets, edges)
 
     def bound(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
-        """A lower bound on cost[A] + w(A, B) over the joins into B that are not listed."""
+        """A lower bound on cost[A] + w(A, B) over the joins into B that are not listed:
+        min_A cost[A] + max(floor_in(B), floor_out(A))."""
+        if targets is not None:
+            sources = np.flatnonzero(cost < np.inf)
+            if len(sources) * len(targets) <= len(cost):  # a bounded run's row: directly, not sorted
+                floors = np.maximum(self.floor_out[sources, None], self.floor_in[None, targets])
+                return np.min(cost[sources, None] + floors, axis=0, initial=np.inf)
         c = cost[self.by_floor_out]
         low = np.minimum.accumulate(c)  # min cost over A sorted below a split
         high = np.minimum.accumulate((c + self.floor_out_sorted)[::-1])[::-1]  # over A above it
@@ -531,14 +537,18 @@ class LayerRelaxer:
         else:
             sources = np.flatnonzero(cost < np.inf)
             if len(sources) * self.graph.succ.shape[1] <= len(first.src):
-                return self._pushed(cost, sources, needed, within)
-            # no join into B is cheaper than its cheapest: most B of a bounded search are not read at all
-            targets = np.flatnonzero(np.min(cost) + first.least_in <= within)
-            if needed is not None:
-                targets = targets[needed[targets]]
-            best = np.full(len(cost), np.inf, np.float32)
-            best[targets] = first.minimum(cost, targets)
-            self.work += WORK_PER_BOUNDED_STEP + int((first.starts[targets + 1] - first.starts[targets]).sum())
+                # the targets the sources' own lists leave open read theirs, as below
+                best, targets = self._pushed(cost, sources, needed, within)
+                best[targets] = np.minimum(best[targets], first.minimum(cost, targets))
+                self.work += int((first.starts[targets + 1] - first.starts[targets]).sum())
+            else:
+                # no join into B is cheaper than its cheapest: most B of a bounded search are not read at all
+                targets = np.flatnonzero(np.min(cost) + first.least_in <= within)
+                if needed is not None:
+                    targets = targets[needed[targets]]
+                best = np.full(len(cost), np.inf, np.float32)
+                best[targets] = first.minimum(cost, targets)
+                self.work += WORK_PER_BOUNDED_STEP + int((first.starts[targets + 1] - first.starts[targets]).sum())
             if first.complete:
                 best[targets[best[targets] > within[targets]]] = np.inf
                 return best
@@ -569,15 +579,15 @@ class LayerRelaxer:
         return best
 
     def _pushed(self, cost: np.ndarray, sources: np.ndarray, needed: np.ndarray | None,
-                within: np.ndarray) -> np.ndarray:
-        """``relax(cost, needed, within)`` from a row whose only finite entries are ``sources`` (a
-        bounded run's rows: a few dozen of thousands), read forward along the sources' deep
-        successor lists rather than backward along every target's list.
+                within: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The first stage of ``relax(cost, needed, within)`` from a row whose only finite entries
+        are ``sources`` (a bounded run's rows: a few dozen of thousands), read forward along the
+        sources' deep successor lists rather than backward along every target's list.
 
         A join a source A does not list costs at least its deepest listed one, so no B is
         reached by one cheaper than c* = min_A cost[A] + w_deep(A): B whose listed least is at
-        most c* is exact, B whose least and c* both pass within[B] are inf, and the rest get
-        the exact joins from the sources whose cost[A] + w_deep(A) stays under both.
+        most c* is exact, B whose least and c* both pass within[B] are inf. Returns the row
+        and the B left open (the later stages read their own lists).
         """
         g = self.graph
         if self._succ_weight is None:
@@ -587,34 +597,13 @@ class LayerRelaxer:
         np.minimum.at(best, g.succ[sources].ravel(), (cost[sources, None] + weight).ravel())
         self.work += (WORK_PER_PUSHED_STEP + WORK_PER_PUSHED_SEGMENT * len(cost)
                       + WORK_PER_PUSHED_JOIN * weight.size)
-        if g.complete:
-            best[best > within] = np.inf
-            return best
         reach = cost[sources] + weight[:, -1]  # no join A leaves out is cheaper
-        floor = float(reach.min()) if len(reach) else np.inf
+        floor = float(reach.min()) if len(reach) and not g.complete else np.inf
         keep = np.minimum(best, floor) <= within
         if needed is not None:
             keep &= needed
         best[~keep] = np.inf
-        open_ = np.flatnonzero(keep & (best > floor))
-        if len(open_):
-            self.deep += len(open_)
-            self.fallbacks += len(open_)
-            self.fallback_layers += 1
-            limit = np.minimum(best[open_], within[open_])
-            order = np.argsort(reach, kind="stable")
-            # float32 rounding: the prefixes reach a hair further, and the exact joins decide
-            counts = np.searchsorted(reach[order], limit + np.abs(limit) * 1e-6 + 1e-30, side="right")
-            ends = np.cumsum(counts)
-            b = np.repeat(open_, counts)
-            a = sources[order[np.arange(len(b)) - np.repeat(ends - counts, counts)]]
-            w = (self.beta * g.pair_costs(a, b)).astype(np.float32)
-            w[a == b] = np.inf
-            self.exact_pairs += len(a)
-            self.work += WORK_PER_PAIR * len(a)
-            np.minimum.at(best, b, cost[a] + w)
-            best[open_[best[open_] > within[open_]]] = np.inf
-        return best
+        return best, np.flatnonzero(keep & (best > floor))
 
     @staticmethod
     def _within(best: np.ndarray, bound: np.ndarray, targets: np.ndarray, within: np.ndarray) -> np.ndarray:
