@@ -57,10 +57,9 @@ WORK_PER_STEP, WORK_PER_DEEP_JOIN, WORK_PER_PAIR = 20_000, 3, 400
 # the fixed cost of a step ``within`` a limit: its few segments are read by a dozen more array
 # operations of their own (about 0.2 ms, measured in the repetition search of a 2,000-segment session)
 WORK_PER_BOUNDED_STEP = 100_000
-# a bounded step from a row of few finite entries (``LayerRelaxer._pushed``): its fixed cost, per
-# segment of the library (a few passes over the row) and per successor-list join read forward
-# (scattered into the row); measured at 2,250 and 20,000 segments
-WORK_PER_PUSHED_STEP, WORK_PER_PUSHED_SEGMENT, WORK_PER_PUSHED_JOIN = 10_000, 4, 3
+# a successor-list join a step from a row of few finite entries reads forward (``LayerRelaxer._pushed``:
+# scattered into the row, so dearer than a join read in order); its fixed cost is a bounded step's
+WORK_PER_PUSHED_JOIN = 3
 # joins into each segment the ``listed`` step reads (its own cheapest): a bounded run's threshold is
 # the cost of the path they allow, as good with 32 as with the 128 first lists of a 20,000-segment
 # library, and a quarter of the reading there (measured by ``benchmarks/bench_cli.py``); fewer
@@ -595,8 +594,7 @@ class LayerRelaxer:
         weight = self._succ_weight[sources]  # [S, deep]
         best = np.full(len(cost), np.inf, np.float32)
         np.minimum.at(best, g.succ[sources].ravel(), (cost[sources, None] + weight).ravel())
-        self.work += (WORK_PER_PUSHED_STEP + WORK_PER_PUSHED_SEGMENT * len(cost)
-                      + WORK_PER_PUSHED_JOIN * weight.size)
+        self.work += WORK_PER_BOUNDED_STEP + WORK_PER_PUSHED_JOIN * weight.size
         reach = cost[sources] + weight[:, -1]  # no join A leaves out is cheaper
         floor = float(reach.min()) if len(reach) and not g.complete else np.inf
         keep = np.minimum(best, floor) <= within
