@@ -60,11 +60,6 @@ WORK_PER_BOUNDED_STEP = 100_000
 # a successor-list join a step from a row of few finite entries reads forward (``LayerRelaxer._pushed``:
 # scattered into the row, so dearer than a join read in order); its fixed cost is a bounded step's
 WORK_PER_PUSHED_JOIN = 3
-# joins into each segment the ``listed`` step reads (its own cheapest): a bounded run's threshold is
-# the cost of the path they allow, as good with 32 as with the 128 first lists of a 20,000-segment
-# library, and a quarter of the reading there (measured by ``benchmarks/bench_cli.py``); fewer
-# makes the threshold of a real 2,000-segment library loose enough to double the fill's time
-LISTED_DEPTH = 32
 PARALLEL_JOINS = 1 << 18  # a layer stage reading more listed joins than this reads them on every core
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
@@ -500,7 +495,6 @@ class LayerRelaxer:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
         self._second: ListedJoins | None = None
-        self._own: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._succ_weight: np.ndarray | None = None  # beta C_connect of the successor lists, for ``_pushed``
 
     @property
@@ -613,37 +607,23 @@ class LayerRelaxer:
         best[targets[beyond]] = np.inf
         return targets[~beyond & (listed > bound)]
 
-    def own_joins(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """B's ``depth`` cheapest joins in, as groups: src, w and starts (made once per depth)."""
-        if depth not in self._own:
-            g = self.graph
-            src = g.pred[:, :depth].astype(np.intp).ravel()
-            weight = (self.beta * g.pred_cost[:, :depth]).astype(np.float32).ravel()
-            self._own[depth] = src, weight, np.arange(0, len(src), depth)
-        return self._own[depth]
-
     def listed(self, cost: np.ndarray) -> np.ndarray:
-        """[M] an upper bound on ``relax(cost)``: the least over B's LISTED_DEPTH cheapest joins in
-        (the cost of a feasible step, which is all a threshold needs)."""
-        src, weight, starts = self.own_joins(min(LISTED_DEPTH, self.graph.pred.shape[1]))
-        self.work += WORK_PER_STEP + len(src)
-        return least_per_group(np.asarray(cost, np.float32), src, weight, starts)
+        """[M] an upper bound on ``relax(cost)``: the least over B's first listed joins alone."""
+        self.work += WORK_PER_STEP + len(self.first.src)
+        return self.first.minimum(np.asarray(cost, np.float32))
 
     def lower(self, cost: np.ndarray) -> np.ndarray:
-        """[M] a lower bound on ``relax(cost)``: the least over B's deep list of joins in, and for
-        every other A, cost[A] plus the deepest listed join (no join B's list leaves out is
-        cheaper). No exact join, and only B's own list read, not the A listing B (a third more
-        joins): the bounds are a little looser there, and the rows a bounded run chains over
-        every bar about a third cheaper (a real 2,000-segment fill 0.19 to 0.13 s, a 19,000-segment
-        one 1.1 to 0.64 s, in ``benchmarks/bench_engine.py`` and ``bench_cli.py``)."""
+        """[M] a lower bound on ``relax(cost)``: the least over B's deep listed joins and the deep
+        lists' bound over the rest (every listed join read, no exact join: the deep floors make
+        bounds far tighter than the first lists', which a bounded search adds up over many bars)."""
         cost = np.asarray(cost, np.float32)
-        depth = self.graph.pred.shape[1]
-        src, weight, starts = self.own_joins(depth)
-        self.work += WORK_PER_STEP + len(src)
-        low = least_per_group(cost, src, weight, starts)
-        if self.graph.complete:
+        low = self.first.minimum(cost)
+        self.work += WORK_PER_STEP + len(self.first.src)
+        if self.first.complete:
             return low
-        return np.minimum(low, np.min(cost) + weight[depth - 1::depth], out=low)
+        np.minimum(low, self.second.minimum(cost), out=low)
+        self.work += WORK_PER_DEEP_JOIN * len(self.second.src)
+        return low if self.second.complete else np.minimum(low, self.second.bound(cost), out=low)
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
         """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first

@@ -167,19 +167,14 @@ def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
     np.testing.assert_allclose(sharp.relax(cost, defer=True), exact, rtol=1e-6)
 
 
-def test_the_lower_and_listed_steps_bracket_the_exact_one(monkeypatch):
-    monkeypatch.setattr(transitions, "LISTED_DEPTH", 3)
+def test_the_lower_and_listed_steps_bracket_the_exact_one():
     f = random_library(300, seed=8).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
     cost = (np.random.default_rng(1).random(300) * 2).astype(np.float32)
-    W = (0.5 * dense(f)).astype(np.float32)
-    exact = (cost[:, None] + W).min(axis=0)
+    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
     low, high = relaxer.lower(cost), relaxer.listed(cost)
     assert (low <= exact * (1 + 1e-6)).all() and (high >= exact * (1 - 1e-6)).all()
     assert (low < exact * (1 - 1e-3)).any() and (high > exact * (1 + 1e-3)).any()  # neither is the step itself
-    cheapest = np.argsort(W, axis=0, kind="stable")[:3]  # the listed step: each B's three cheapest joins in
-    columns = np.arange(300)
-    np.testing.assert_allclose(high, (cost[cheapest] + W[cheapest, columns]).min(axis=0), rtol=1e-6)
 
 
 @pytest.mark.parametrize("bounded", [False, True])
