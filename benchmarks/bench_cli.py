@@ -8,7 +8,9 @@ song of K bars (default 90) are made once in the temporary folder. The first run
 song's analysis); each later run is what a user waits for with all of that cached: a new
 process that opens the library, fills the song, stitches the dance, writes the BVH and
 prints its quality report. Printed: the seconds of the first run and of each later one, and
-the largest peak resident memory of any run.
+the largest peak resident memory of any run. Then, in this process, the hardest fill for that
+library: K bars of equal length with random climax levels (every bar fitted by every segment,
+the music cost no help in telling near-duplicate moves apart), and a re-fill after one pin.
 """
 from __future__ import annotations
 
@@ -36,6 +38,25 @@ def song(bars: int) -> Path:
     return path
 
 
+def hardest_fill(folder: Path, bars: int) -> dict:
+    """Seconds and exact joins of the fill with random climax levels and equal bars, and of the
+    re-fill after pinning bar 10 to the segment the fill put on bar 11."""
+    from core.fill import Filler
+    from core.library import open_library
+    from core.transitions import library_graph
+    lib = open_library(folder)
+    climax = np.random.default_rng(0).random(bars)
+    filler = Filler(lib, climax, np.full(bars, float(np.median(lib.features.duration))), graph=library_graph(lib))
+    t0 = time.perf_counter()
+    plan = filler.solve({})
+    fill_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    again = filler.solve({10: int(plan.segments[11])})
+    return {"fill_s": round(fill_s, 2), "refill_s": round(time.perf_counter() - t0, 2),
+            "exact_joins": filler.relaxer.exact_pairs + filler.reverse_relaxer().exact_pairs,
+            "bars_mended_past_the_search_budget": [plan.mended, again.mended]}
+
+
 def main() -> None:
     argv = sys.argv[1:]
     get = lambda flag, default: int(argv[argv.index(flag) + 1]) if flag in argv else default
@@ -56,7 +77,8 @@ def main() -> None:
             raise SystemExit(done.stderr)
     print(json.dumps({**made, "song_bars": bars, "first_run_s": seconds[0], "cached_runs_s": seconds[1:],
                       "peak_rss_mb_of_any_run": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
-                      "last_output": done.stdout.strip().splitlines()[0]}, indent=2))
+                      "last_output": done.stdout.strip().splitlines()[0],
+                      "hardest_fill": hardest_fill(folder, bars)}, indent=2))
 
 
 if __name__ == "__main__":
