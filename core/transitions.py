@@ -46,7 +46,7 @@ from .errors import Cancelled
 from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
-GROUPED_VERSION = 1  # of the cached grouping of listed joins by target (``TransitionGraph.in_edges``)
+GROUPED_VERSION = 2  # of the cached grouping of listed joins by target (``TransitionGraph.in_edges``); 2: whole lists only
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 PAIRS_PER_BLOCK = 2048  # exact joins computed at a time
@@ -91,8 +91,12 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
 
     def part(g0: int, g1: int) -> np.ndarray:
         a, b = int(starts[g0]), int(starts[g1]) if g1 < G else n
-        e = slice(a, b) if edges is None else edges[a:b]
-        return np.minimum.reduceat(cost[src[e]] + weight[e], starts[g0:g1] - a)
+        if edges is None:
+            s, w = src[a:b], weight[a:b]
+        else:
+            s, w = np.take(src, edges[a:b]), np.take(weight, edges[a:b])
+        # ``take`` gathers a third faster than indexing with an array (numpy 2.4)
+        return np.minimum.reduceat(np.take(cost, s) + w, starts[g0:g1] - a)
 
     if G == 0:
         return np.empty(0, np.float32)
@@ -216,40 +220,29 @@ class TransitionGraph:
                 self.complete, None if self.key is None else f"{self.key}-reversed")
         return self._in_edges["reversed"]
 
-    def in_edges(self, depth: int, read: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def in_edges(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joins listed at ``depth`` grouped by the segment they enter: src [E], starts [M + 1]
-        (B's joins are src[starts[B]:starts[B + 1]]: its own list, then the A listing B that
-        B's list lacks) and C_connect [E]; with ``read``, less the joins listed at that
-        shallower depth. Made once, and kept in the cache with a cached graph (grouping
-        millions of joins takes longer than reading them)."""
-        cached = self._in_edges.get((depth, read))
+        (B's joins are src[starts[B]:starts[B + 1]]: its own list, cheapest first, then the A
+        listing B that B's list lacks) and C_connect [E]. Made once, and kept in the cache with
+        a cached graph (grouping millions of joins takes longer than reading them)."""
+        cached = self._in_edges.get(depth)
         if cached is not None:
             return cached
-        key = None if self.key is None else f"{self.key}-in-{depth}-{read}-{GROUPED_VERSION}"
+        key = None if self.key is None else f"{self.key}-in-{depth}-{GROUPED_VERSION}"
         stored = None if key is None else cache.load_arrays("transitions", key)
         if stored is not None and all(n in stored for n in ("src", "starts", "cost")) \
                 and len(stored["starts"]) == self.n_segments + 1 and len(stored["src"]) == stored["starts"][-1]:
             cached = stored["src"], stored["starts"], stored["cost"]
         else:
-            cached = self._grouped(depth, read)
+            cached = self._grouped(depth)
             if key is not None:
                 cache.save_arrays("transitions", key, dict(zip(("src", "starts", "cost"), cached)), compress=False)
-        self._in_edges[(depth, read)] = cached
+        self._in_edges[depth] = cached
         return cached
 
-    def _grouped(self, depth: int, read: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _grouped(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``in_edges`` computed."""
         M = self.n_segments
-        if 0 < read < depth:
-            src, starts, cost = self._grouped(depth, 0)
-            group = np.repeat(np.arange(M), np.diff(starts))
-            place = np.arange(len(src)) - starts[group]
-            # B's first ``read`` predecessors, and an A that lists B among its first ``read``
-            # successors (surely when cheaper than its read-th; a tie stays, read twice)
-            keep = (place >= read) & ((place < depth) | (cost >= self.succ_cost[src, read - 1]))
-            starts = np.zeros(M + 1, np.int64)
-            np.cumsum(np.bincount(group[keep], minlength=M), out=starts[1:])
-            return src[keep], starts, cost[keep]
         src = np.repeat(np.arange(M, dtype=np.int32), depth)
         dst, cost = self.succ[:, :depth].ravel(), self.succ_cost[:, :depth].ravel()
         # a join cheaper than B's depth-th predecessor is in B's own list already
@@ -397,14 +390,12 @@ class ListedJoins:
     cheapest successors, once each, grouped by B (``TransitionGraph.in_edges``). A join left out
     lists neither end, so w(A, B) >= max(floor_in(B), floor_out(A)), the depth-th cheapest join
     into B and out of A; sorting A by floor_out turns the least cost over left-out joins into one
-    prefix and one suffix minimum per layer. With ``read`` (a shallower depth whose joins a step
-    has read already) the joins listed at that depth are left out of the groups (B's place
-    in them and the floors stay those of ``depth``).
+    prefix and one suffix minimum per layer.
     """
 
-    def __init__(self, graph: "TransitionGraph", depth: int, beta: float, read: int = 0) -> None:
+    def __init__(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
         M = graph.n_segments
-        src, starts, cost = graph.in_edges(depth, read)
+        src, starts, cost = graph.in_edges(depth)
         self.starts = starts
         self.src = src.astype(np.intp)  # numpy gathers with int32 indices at half the speed
         self.weight = (beta * cost).astype(np.float32)
@@ -418,14 +409,24 @@ class ListedJoins:
         # A with floor_out(A) <= floor_in(B) are bounded by floor_in(B), the others by their own floor
         self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
 
-    def minimum(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
-        """The least cost[A] + w(A, B) over B's listed in-edges, for every B or for ``targets``."""
+    def minimum(self, cost: np.ndarray, targets: np.ndarray | None = None, skip: int = 0) -> np.ndarray:
+        """The least cost[A] + w(A, B) over B's listed in-edges, for every B or for ``targets``;
+        with ``skip``, less B's ``skip`` cheapest predecessors (a shallower list's, read already)."""
         if targets is None:
             return least_per_group(cost, self.src, self.weight, self.starts[:-1])
-        lengths = self.starts[targets + 1] - self.starts[targets]
+        lengths = self.lengths(targets, skip)
+        if skip and not lengths.all():  # lists no deeper than ``skip``, and no one else lists B
+            best = np.full(len(targets), np.inf, np.float32)
+            some = lengths > 0
+            best[some] = self.minimum(cost, targets[some], skip)
+            return best
         offsets = np.cumsum(lengths) - lengths
-        edges = np.repeat(self.starts[targets] - offsets, lengths) + np.arange(lengths.sum())
+        edges = np.repeat(self.starts[targets] + skip - offsets, lengths) + np.arange(lengths.sum())
         return least_per_group(cost, self.src, self.weight, offsets, edges)
+
+    def lengths(self, targets: np.ndarray, skip: int = 0) -> np.ndarray:
+        """The number of listed in-edges of each of ``targets``, less ``skip`` (see ``minimum``)."""
+        return self.starts[targets + 1] - self.starts[targets] - skip
 
     def bound(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
         """A lower bound on cost[A] + w(A, B) over the joins into B that are not listed:
@@ -499,9 +500,11 @@ class LayerRelaxer:
 
     @property
     def second(self) -> ListedJoins:
-        """The deep lists as the second stage reads them, made when a step first needs them."""
+        """The deep lists, made when a step first needs them: the second stage reads a target's
+        past its k cheapest predecessors (the first stage's; the A listing B among its k
+        cheapest successors are read again, a few per target)."""
         if self._second is None:
-            self._second = ListedJoins(self.graph, self.graph.pred.shape[1], self.beta, read=self.graph.k)
+            self._second = ListedJoins(self.graph, self.graph.pred.shape[1], self.beta)
         return self._second
 
     @property
@@ -549,8 +552,9 @@ class LayerRelaxer:
         if not len(open_):
             return best
         self.deep += len(open_)
-        self.work += WORK_PER_DEEP_JOIN * int((self.second.starts[open_ + 1] - self.second.starts[open_]).sum())
-        best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_))
+        k = self.graph.k
+        self.work += WORK_PER_DEEP_JOIN * int(self.second.lengths(open_, k).sum())
+        best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_, k))
         if self.second.complete:
             return best
         bound = self.second.bound(cost, open_)
@@ -617,13 +621,10 @@ class LayerRelaxer:
         lists' bound over the rest (every listed join read, no exact join: the deep floors make
         bounds far tighter than the first lists', which a bounded search adds up over many bars)."""
         cost = np.asarray(cost, np.float32)
-        low = self.first.minimum(cost)
-        self.work += WORK_PER_STEP + len(self.first.src)
-        if self.first.complete:
-            return low
-        np.minimum(low, self.second.minimum(cost), out=low)
-        self.work += WORK_PER_DEEP_JOIN * len(self.second.src)
-        return low if self.second.complete else np.minimum(low, self.second.bound(cost), out=low)
+        joins = self.first if self.first.complete else self.second  # the deep lists hold the first
+        low = joins.minimum(cost)
+        self.work += WORK_PER_STEP + len(joins.src)
+        return low if joins.complete else np.minimum(low, joins.bound(cost), out=low)
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
         """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first

@@ -38,12 +38,13 @@ def test_one_worker_and_two_build_the_same_graph():
 
 @pytest.mark.parametrize("k", [2, 6, 20])
 @pytest.mark.parametrize("spread", [0.01, 1.0, 30.0])
-def test_a_layer_step_is_the_dense_min_plus_product(k, spread):
+@pytest.mark.parametrize("deep", [2, 1])  # deep lists twice as long as the first, or no longer
+def test_a_layer_step_is_the_dense_min_plus_product(k, spread, deep):
     """Every (k, cost spread) pair, including ones where the bound proves almost nothing and the
     exact fall-back does most of the work."""
     f = random_library(250, seed=3).features
     C = dense(f)
-    relaxer = LayerRelaxer(build_graph(f, k=k, deep=2 * k), beta=0.5)
+    relaxer = LayerRelaxer(build_graph(f, k=k, deep=deep * k), beta=0.5)
     W = (0.5 * C).astype(np.float32)
     rng = np.random.default_rng(k)
     for trial in range(4):
@@ -246,16 +247,16 @@ def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_g
     cached_graph(f, k=6, deep=12)
     graph = cached_graph(f, k=6, deep=12)  # as a later run opens it
     from core import cache
-    for depth, read in ((6, 0), (12, 6)):
-        expected = fresh.in_edges(depth, read)
-        got = graph.in_edges(depth, read)
+    for depth in (6, 12):
+        expected = fresh.in_edges(depth)
+        got = graph.in_edges(depth)
         assert all(np.array_equal(a, b) for a, b in zip(got, expected))
-        key = f"{graph.key}-in-{depth}-{read}-{transitions.GROUPED_VERSION}"
+        key = f"{graph.key}-in-{depth}-{transitions.GROUPED_VERSION}"
         stored = cache.load_arrays("transitions", key)
         assert all(np.array_equal(stored[n], a) for n, a in zip(("src", "starts", "cost"), expected))
         cache.save_arrays("transitions", key, {"src": stored["src"][:5], "starts": stored["starts"],
                                                "cost": stored["cost"]})  # damaged
-        again = cached_graph(f, k=6, deep=12).in_edges(depth, read)
+        again = cached_graph(f, k=6, deep=12).in_edges(depth)
         assert all(np.array_equal(a, b) for a, b in zip(again, expected))
     # and the layer step over them is the dense one
     cost = np.random.default_rng(3).random(300).astype(np.float32)
