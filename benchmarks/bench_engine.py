@@ -115,8 +115,8 @@ def real_motion_library() -> Library | None:
 
 
 def cold(filler: Filler) -> Filler:
-    """The filler without its solved runs, kept rows and kept bounds, as a first solve finds it."""
-    for kept in (filler._runs, filler._forward, filler._backward, filler._bounds):
+    """The filler without its solved runs and their tables, kept rows and kept bounds, as a first solve finds it."""
+    for kept in (filler._runs, filler._tables, filler._forward, filler._backward, filler._bounds):
         kept.clear()
     return filler
 

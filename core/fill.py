@@ -124,6 +124,9 @@ class Filler:
     bounded: bool | None = None
     _tally: tuple[int, float, float] = (0, 0.0, 0.0)  # exact steps measured, their exact-join and other work
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
+    # (a, b, left, right) -> RunTables of the last solve's runs, as solved: where the repetition
+    # search branches in a run it has not banned in yet, every branch starts from these
+    _tables: dict = field(default_factory=dict, repr=False)
     _forward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (a, left) -> rows of RunTables.arrive
     _backward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (b, right) -> rows of RunTables.leave
     # (side, bar, pin) of a run's end -> {bar: (lower, listed) rows}, the bound rows RunTables._bound
@@ -187,6 +190,8 @@ class Filler:
             self._runs.move_to_end(key)
             return self._runs[key]
         tables = self._new_tables(a, b, left, right, banned)
+        if not banned:
+            self._tables[(a, b, left, right)] = tables
         if self.bounds_pay() and max(len(tables.arrive), len(tables.leave)) < b - a:
             # bounded rows are computed from one end with bounds from the other, and only the
             # bounds are kept: toward the end whose bounds reach further, at first toward the
@@ -206,6 +211,8 @@ class Filler:
         best = float(through[m])
         if tables.bounded and best > tables.threshold:  # float rounding only: the greedy path is feasible
             tables = tables.with_threshold(np.inf).extended(self, bar, bar)
+            if not banned:
+                self._tables[(a, b, left, right)] = tables
             through = tables.through(bar)
             m = int(np.argmin(through))
             best = float(through[m])
@@ -282,7 +289,7 @@ class Filler:
             for run in {run_of[q] for q, _ in found}:
                 inside = [q for q, _ in found if run[0] <= q < run[1]]
                 own = [(q, m) for q, m in pending if run[0] <= q < run[1]]
-                tables[run] = (tables.get(run) or self._new_tables(*run, banned)).with_bans(own)
+                tables[run] = (tables.get(run) or self._run_tables(run, banned)).with_bans(own)
                 spans[run] = (min(inside), max(inside))
             steps = sum(tables[run].steps_to(*span) for run, span in spans.items())
             if steps * (self.relaxer.n_edges + WORK_PER_STEP) > allowance:
@@ -461,9 +468,20 @@ class Filler:
         segments = np.empty(self.n_bars, dtype=int)
         for q, m in pins.items():
             segments[q] = m
-        for a, b, left, right in self._free_runs(pins):
+        runs = self._free_runs(pins)
+        self._tables = {run: t for run, t in self._tables.items() if run in runs}  # this solve's only
+        for a, b, left, right in runs:
             segments[a:b] = self._solve_run(a, b, left, right)[0]
         return segments
+
+    def _run_tables(self, run: tuple[int, int, int | None, int | None],
+                    banned: dict[int, set[int]]) -> "RunTables":
+        """The tables of a run of the last solve under ``banned``: those it was solved with (their
+        rows, bounded or not, hold for every branch that bans nothing in it), else new ones."""
+        a, b = run[:2]
+        if run in self._tables and not any(a <= q < b and ms for q, ms in banned.items()):
+            return self._tables[run]
+        return self._new_tables(*run, banned)
 
     def cost_terms(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> tuple[np.ndarray, ...]:
         """connect, music, stretch [K] of a given segment per bar, and the total (inf where a free bar
