@@ -725,8 +725,10 @@ class RunTables:
                 low = rows[p]
             self.exact_bounds = (dict(self.ahead), dict(self.behind))
             walk = list(bars)[::-1][1:] + [known]  # the bars after i, in walking order
+            # the walk runs toward ``known``, against the rows: over the other step's graph
+            walker = filler.relaxer if direction > 0 else filler.reverse_relaxer()
             ranked = ranked_path_cost(here, rows[i], [self.nodes[p] for p in walk],
-                                      [rows[p] for p in walk[:-1]] + [exact], step)
+                                      [rows[p] for p in walk[:-1]] + [exact], walker)[0]
             cost = min(float(np.min(here + high)), ranked)
         self.threshold = cost + BOUND_MARGIN * abs(cost) if np.isfinite(cost) else np.inf
 
@@ -778,10 +780,10 @@ class RunTables:
 
 
 def ranked_path_cost(start: np.ndarray, ahead: np.ndarray, nodes: list[np.ndarray], lower: list[np.ndarray],
-                     step: LayerRelaxer) -> float:
-    """The exact cost of one feasible path (an upper bound on the optimum): the segment of least
-    ``start`` + ``ahead`` first, then at each later bar the segment of least estimated join +
-    node cost + lower bound on the rest, costed with its exact joins.
+                     step: LayerRelaxer) -> tuple[float, np.ndarray]:
+    """The exact cost of one feasible path (an upper bound on the optimum), and the path [n] in
+    walking order: the segment of least ``start`` + ``ahead`` first, then at each later bar the
+    segment of least estimated join + node cost + lower bound on the rest, costed with its exact joins.
 
     start, ahead : [M] the cost up to the walk's first bar, and a lower bound on the rest after it
     nodes, lower : rows [M] for each later bar: node cost and a lower bound on the rest after it
@@ -801,7 +803,7 @@ def ranked_path_cost(start: np.ndarray, ahead: np.ndarray, nodes: list[np.ndarra
     joins = beta * g.pair_costs(path[:-1], path[1:]).astype(float)
     joins[path[:-1] == path[1:]] = np.inf
     on_path = sum(float(node[m]) for node, m in zip(nodes, path[1:]))
-    return float(start[path[0]]) + float(joins.sum()) + on_path + float(lower[-1][path[-1]])
+    return float(start[path[0]]) + float(joins.sum()) + on_path + float(lower[-1][path[-1]]), path
 
 
 def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndarray, window: int,

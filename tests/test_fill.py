@@ -390,3 +390,25 @@ def test_bounded_runs_with_widened_thresholds_keep_the_exact_constrained_optimum
              for b in (True, False)]
     assert widened and plans[0].mended == plans[1].mended == 0
     assert plans[0].total_cost == pytest.approx(plans[1].total_cost, rel=1e-6)
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_a_bounded_runs_ranked_path_is_costed_as_the_dance_plays_it(direction, monkeypatch):
+    """The path the lower bounds rank cheapest walks from the bounded bar toward the run's other end,
+    against the bound rows: its joins are the dance's in bar order (C_connect is not symmetric), so
+    its cost is that of a real fill, an upper bound on the optimum."""
+    import core.fill as fill
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    K = 8
+    lib = random_library(200, seed=17)
+    f = Filler(lib, np.random.default_rng(18).random(K), np.full(K, 2.0), graph=build_graph(lib.features, k=4, deep=8),
+               repeat_window=1, repeat_run=0, bounded=True)
+    walks = []
+    ranked = fill.ranked_path_cost
+    monkeypatch.setattr(fill, "ranked_path_cost", lambda *a: walks.append(ranked(*a)) or walks[-1])
+    f._new_tables(0, K, None, None, {})._bound(f, 0 if direction > 0 else K - 1, direction)
+    (cost, path), = walks
+    in_bar_order = path if direction > 0 else path[::-1]
+    assert len(path) == K
+    assert cost == pytest.approx(f.plan_of(in_bar_order).total_cost, rel=1e-6)
