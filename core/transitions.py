@@ -107,6 +107,18 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
     return np.concatenate(list(step_pool().map(part, bounds[:-1], bounds[1:])))
 
 
+def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """min over j of cost[src[b, j]] + weight[b, j] for each row b of src, weight [G, n]; long
+    inputs split by rows over every core."""
+    def part(r0: int, r1: int) -> np.ndarray:
+        return np.min(np.take(cost, src[r0:r1]) + weight[r0:r1], axis=1, initial=np.inf)
+
+    if src.size < PARALLEL_JOINS or CORES == 1:
+        return part(0, len(src))
+    cuts = [len(src) * i // CORES for i in range(CORES + 1)]
+    return np.concatenate(list(step_pool().map(part, cuts[:-1], cuts[1:])))
+
+
 def step_pool() -> ThreadPoolExecutor:
     """The threads, one per core, that long layer stages are split over (made once)."""
     global _step_pool
@@ -220,27 +232,28 @@ class TransitionGraph:
                 self.complete, None if self.key is None else f"{self.key}-reversed")
         return self._in_edges["reversed"]
 
-    def in_edges(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def in_edges(self, depth: int, own: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joins listed at ``depth`` grouped by the segment they enter: src [E], starts [M + 1]
         (B's joins are src[starts[B]:starts[B + 1]]: its own list, cheapest first, then the A
-        listing B that B's list lacks) and C_connect [E]. Made once, and kept in the cache with
-        a cached graph (grouping millions of joins takes longer than reading them)."""
-        cached = self._in_edges.get(depth)
+        listing B that B's list lacks; without ``own``, only those A, none for some B) and
+        C_connect [E]. Made once, and kept in the cache with a cached graph (grouping millions
+        of joins takes longer than reading them)."""
+        cached = self._in_edges.get((depth, own))
         if cached is not None:
             return cached
-        key = None if self.key is None else f"{self.key}-in-{depth}-{GROUPED_VERSION}"
+        key = None if self.key is None else f"{self.key}-in-{depth}{'' if own else '-extra'}-{GROUPED_VERSION}"
         stored = None if key is None else cache.load_arrays("transitions", key)
         if stored is not None and all(n in stored for n in ("src", "starts", "cost")) \
                 and len(stored["starts"]) == self.n_segments + 1 and len(stored["src"]) == stored["starts"][-1]:
             cached = stored["src"], stored["starts"], stored["cost"]
         else:
-            cached = self._grouped(depth)
+            cached = self._grouped(depth, own)
             if key is not None:
                 cache.save_arrays("transitions", key, dict(zip(("src", "starts", "cost"), cached)), compress=False)
-        self._in_edges[depth] = cached
+        self._in_edges[(depth, own)] = cached
         return cached
 
-    def _grouped(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _grouped(self, depth: int, own: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``in_edges`` computed."""
         M = self.n_segments
         src = np.repeat(np.arange(M, dtype=np.int32), depth)
@@ -253,13 +266,16 @@ class TransitionGraph:
         src, dst, cost = src[order], dst[order], cost[order]
         counts = np.bincount(dst, minlength=M)
         starts = np.zeros(M + 1, np.int64)
+        if not own:
+            np.cumsum(counts, out=starts[1:])
+            return src, starts, cost
         np.cumsum(depth + counts, out=starts[1:])
-        own = (starts[:-1, None] + np.arange(depth)).ravel()
+        lists = (starts[:-1, None] + np.arange(depth)).ravel()
         rank = np.arange(len(dst)) - (np.cumsum(counts) - counts)[dst]  # place within B's extra joins
         at = starts[dst] + depth + rank
         all_src = np.empty(starts[-1], np.int32)
         all_cost = np.empty(starts[-1], np.float32)
-        all_src[own], all_cost[own] = self.pred[:, :depth].ravel(), self.pred_cost[:, :depth].ravel()
+        all_src[lists], all_cost[lists] = self.pred[:, :depth].ravel(), self.pred_cost[:, :depth].ravel()
         all_src[at], all_cost[at] = src, cost
         return all_src, starts, all_cost
 
@@ -395,10 +411,7 @@ class ListedJoins:
 
     def __init__(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
         M = graph.n_segments
-        src, starts, cost = graph.in_edges(depth)
-        self.starts = starts
-        self.src = src.astype(np.intp)  # numpy gathers with int32 indices at half the speed
-        self.weight = (beta * cost).astype(np.float32)
+        self._read(graph, depth, beta)
         self.complete = depth >= M - 1
         floor_in = (beta * graph.pred_cost[:, depth - 1]).astype(np.float32)
         self.floor_out = (beta * graph.succ_cost[:, depth - 1]).astype(np.float32)
@@ -409,24 +422,29 @@ class ListedJoins:
         # A with floor_out(A) <= floor_in(B) are bounded by floor_in(B), the others by their own floor
         self.split = np.searchsorted(self.floor_out_sorted, self.floor_in, side="right")
 
-    def minimum(self, cost: np.ndarray, targets: np.ndarray | None = None, skip: int = 0) -> np.ndarray:
-        """The least cost[A] + w(A, B) over B's listed in-edges, for every B or for ``targets``;
-        with ``skip``, less B's ``skip`` cheapest predecessors (a shallower list's, read already)."""
+    def _read(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
+        """The listed joins, grouped by target (B's own list, then the A listing B it lacks)."""
+        src, starts, cost = graph.in_edges(depth)
+        self.starts = starts
+        self.src = src.astype(np.intp)  # numpy gathers with int32 indices at half the speed
+        self.weight = (beta * cost).astype(np.float32)
+
+    @property
+    def n_joins(self) -> int:
+        return len(self.src)
+
+    def minimum(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
+        """The least cost[A] + w(A, B) over B's listed in-edges, for every B or for ``targets``."""
         if targets is None:
             return least_per_group(cost, self.src, self.weight, self.starts[:-1])
-        lengths = self.lengths(targets, skip)
-        if skip and not lengths.all():  # lists no deeper than ``skip``, and no one else lists B
-            best = np.full(len(targets), np.inf, np.float32)
-            some = lengths > 0
-            best[some] = self.minimum(cost, targets[some], skip)
-            return best
+        lengths = self.lengths(targets)
         offsets = np.cumsum(lengths) - lengths
-        edges = np.repeat(self.starts[targets] + skip - offsets, lengths) + np.arange(lengths.sum())
+        edges = np.repeat(self.starts[targets] - offsets, lengths) + np.arange(lengths.sum())
         return least_per_group(cost, self.src, self.weight, offsets, edges)
 
-    def lengths(self, targets: np.ndarray, skip: int = 0) -> np.ndarray:
-        """The number of listed in-edges of each of ``targets``, less ``skip`` (see ``minimum``)."""
-        return self.starts[targets + 1] - self.starts[targets] - skip
+    def lengths(self, targets: np.ndarray) -> np.ndarray:
+        """The number of listed in-edges of each of ``targets``."""
+        return self.starts[targets + 1] - self.starts[targets]
 
     def bound(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
         """A lower bound on cost[A] + w(A, B) over the joins into B that are not listed:
@@ -455,6 +473,77 @@ class ListedJoins:
         src, _, vals = self.joins_into(cost, b)
         i = int(np.argmin(vals))
         return int(src[i]) if vals[i] <= best else None
+
+
+class DeepJoins(ListedJoins):
+    """The deep lists (``ListedJoins`` at the graph's full depth), laid out for the steps that read
+    them: each B's own list as a row of ``own`` [M, depth], the A listing B that it lacks
+    (``extra``) grouped by B apart, so that
+
+    - the second stage of a layer step reads a target's own list past the k the first stage read,
+      and its extras;
+    - a lower-bound row (``lower``) reads every own list but only the extras of the few sources
+      that can lower it: an extra into B costs at least floor_in(B), B's own list lacking it, so
+      a source A with cost[A] >= max_B low(B) - floor_in(B), low the row from the own lists and
+      the bound alone, lowers no entry (in real fills about one source in a hundred, holding as
+      few of the extras).
+    """
+
+    def _read(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
+        self.own_src = np.ascontiguousarray(graph.pred[:, :depth], np.intp)
+        self.own_weight = (beta * graph.pred_cost[:, :depth]).astype(np.float32)
+        src, self.extra_starts, cost = graph.in_edges(depth, own=False)
+        self.extra_src = src.astype(np.intp)
+        self.extra_weight = (beta * cost).astype(np.float32)
+        self.with_extras = np.flatnonzero(np.diff(self.extra_starts))  # B that any A lists without B listing it
+        # the successor lists, to read the extras forward from a few sources
+        self.succ = graph.succ[:, :depth]
+        self.succ_weight = (beta * graph.succ_cost[:, :depth]).astype(np.float32)
+        self.succ_extra = graph.succ_cost[:, :depth] >= graph.pred_cost[self.succ, depth - 1]  # as ``in_edges`` tests
+
+    @property
+    def n_joins(self) -> int:
+        return self.own_src.size + len(self.extra_src)
+
+    def minimum(self, cost: np.ndarray, targets: np.ndarray, skip: int = 0) -> np.ndarray:
+        """The least cost[A] + w(A, B) over the listed in-edges of each of ``targets``, less its
+        ``skip`` cheapest predecessors (a shallower list's, read already)."""
+        best = np.min(np.take(cost, self.own_src[targets, skip:]) + self.own_weight[targets, skip:], axis=1,
+                      initial=np.inf)
+        n = self.extra_starts[targets + 1] - self.extra_starts[targets]
+        some = np.flatnonzero(n)
+        if len(some):
+            n = n[some]
+            offsets = np.cumsum(n) - n
+            edges = np.repeat(self.extra_starts[targets[some]] - offsets, n) + np.arange(n.sum())
+            best[some] = np.minimum(best[some], least_per_group(cost, self.extra_src, self.extra_weight, offsets, edges))
+        return best
+
+    def lengths(self, targets: np.ndarray, skip: int = 0) -> np.ndarray:
+        """The number of joins ``minimum(cost, targets, skip)`` reads for each target."""
+        return self.own_src.shape[1] - skip + self.extra_starts[targets + 1] - self.extra_starts[targets]
+
+    def lower(self, cost: np.ndarray) -> tuple[np.ndarray, int]:
+        """[M] min over A of cost[A] + w(A, B) over every listed join into B and the bound over
+        the rest, exactly as reading every listed join gives it; and the joins read."""
+        low = least_per_row(cost, self.own_src, self.own_weight)
+        if self.complete:
+            return low, self.own_src.size
+        np.minimum(low, self.bound(cost), out=low)
+        reach = np.max(low.astype(np.float64) - self.floor_in)  # float64: the differences exact
+        sources = np.flatnonzero(cost < reach)
+        if len(sources) * self.succ.shape[1] > len(self.extra_src):  # most would: by target
+            extras = least_per_group(cost, self.extra_src, self.extra_weight, self.extra_starts[self.with_extras])
+            low[self.with_extras] = np.minimum(low[self.with_extras], extras)
+            return low, self.n_joins
+        extra = self.succ_extra[sources]
+        np.minimum.at(low, self.succ[sources][extra], (cost[sources, None] + self.succ_weight[sources])[extra])
+        return low, self.own_src.size + WORK_PER_PUSHED_JOIN * extra.size
+
+    def joins_into(self, cost: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        edges = slice(self.extra_starts[b], self.extra_starts[b + 1])
+        src = np.concatenate([self.own_src[b], self.extra_src[edges]])
+        return src, np.full(len(src), b), cost[src] + np.concatenate([self.own_weight[b], self.extra_weight[edges]])
 
 
 @dataclass
@@ -496,20 +585,19 @@ class LayerRelaxer:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
         self._second: ListedJoins | None = None
-        self._succ_weight: np.ndarray | None = None  # beta C_connect of the successor lists, for ``_pushed``
 
     @property
-    def second(self) -> ListedJoins:
+    def second(self) -> "DeepJoins":
         """The deep lists, made when a step first needs them: the second stage reads a target's
         past its k cheapest predecessors (the first stage's; the A listing B among its k
         cheapest successors are read again, a few per target)."""
         if self._second is None:
-            self._second = ListedJoins(self.graph, self.graph.pred.shape[1], self.beta)
+            self._second = DeepJoins(self.graph, self.graph.pred.shape[1], self.beta)
         return self._second
 
     @property
     def n_edges(self) -> int:
-        return len(self.first.src)
+        return self.first.n_joins
 
     def relax(self, cost: np.ndarray, needed: np.ndarray | None = None,
               within: np.ndarray | None = None, defer: bool = False) -> np.ndarray:
@@ -526,17 +614,17 @@ class LayerRelaxer:
         self.layers += 1
         if within is None:
             best = first.minimum(cost)
-            self.work += WORK_PER_STEP + len(first.src)
+            self.work += WORK_PER_STEP + first.n_joins
             if first.complete:
                 return best
             open_ = np.flatnonzero(best > first.bound(cost) if needed is None else (best > first.bound(cost)) & needed)
         else:
             sources = np.flatnonzero(cost < np.inf)
-            if len(sources) * self.graph.succ.shape[1] <= len(first.src):
+            if len(sources) * self.graph.succ.shape[1] <= first.n_joins:
                 # the targets the sources' own lists leave open read theirs, as below
                 best, targets = self._pushed(cost, sources, needed, within)
                 best[targets] = np.minimum(best[targets], first.minimum(cost, targets))
-                self.work += int((first.starts[targets + 1] - first.starts[targets]).sum())
+                self.work += int(first.lengths(targets).sum())
             else:
                 # no join into B is cheaper than its cheapest: most B of a bounded search are not read at all
                 targets = np.flatnonzero(np.min(cost) + first.least_in <= within)
@@ -544,7 +632,7 @@ class LayerRelaxer:
                     targets = targets[needed[targets]]
                 best = np.full(len(cost), np.inf, np.float32)
                 best[targets] = first.minimum(cost, targets)
-                self.work += WORK_PER_BOUNDED_STEP + int((first.starts[targets + 1] - first.starts[targets]).sum())
+                self.work += WORK_PER_BOUNDED_STEP + int(first.lengths(targets).sum())
             if first.complete:
                 best[targets[best[targets] > within[targets]]] = np.inf
                 return best
@@ -587,9 +675,7 @@ class LayerRelaxer:
         and the B left open (the later stages read their own lists).
         """
         g = self.graph
-        if self._succ_weight is None:
-            self._succ_weight = (self.beta * g.succ_cost).astype(np.float32)
-        weight = self._succ_weight[sources]  # [S, deep]
+        weight = self.second.succ_weight[sources]  # [S, deep]
         best = np.full(len(cost), np.inf, np.float32)
         np.minimum.at(best, g.succ[sources].ravel(), (cost[sources, None] + weight).ravel())
         self.work += WORK_PER_BOUNDED_STEP + WORK_PER_PUSHED_JOIN * weight.size
@@ -613,7 +699,7 @@ class LayerRelaxer:
 
     def listed(self, cost: np.ndarray) -> np.ndarray:
         """[M] an upper bound on ``relax(cost)``: the least over B's first listed joins alone."""
-        self.work += WORK_PER_STEP + len(self.first.src)
+        self.work += WORK_PER_STEP + self.first.n_joins
         return self.first.minimum(np.asarray(cost, np.float32))
 
     def lower(self, cost: np.ndarray) -> np.ndarray:
@@ -621,10 +707,12 @@ class LayerRelaxer:
         lists' bound over the rest (every listed join read, no exact join: the deep floors make
         bounds far tighter than the first lists', which a bounded search adds up over many bars)."""
         cost = np.asarray(cost, np.float32)
-        joins = self.first if self.first.complete else self.second  # the deep lists hold the first
-        low = joins.minimum(cost)
-        self.work += WORK_PER_STEP + len(joins.src)
-        return low if joins.complete else np.minimum(low, joins.bound(cost), out=low)
+        if self.first.complete:
+            self.work += WORK_PER_STEP + self.first.n_joins
+            return self.first.minimum(cost)
+        low, read = self.second.lower(cost)  # the deep lists hold the first
+        self.work += WORK_PER_STEP + read
+        return low
 
     def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
         """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first

@@ -178,6 +178,38 @@ def test_the_lower_and_listed_steps_bracket_the_exact_one():
     assert (low < exact * (1 - 1e-3)).any() and (high > exact * (1 + 1e-3)).any()  # neither is the step itself
 
 
+@pytest.mark.parametrize("leading", ["few", "many"])
+def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading):
+    """The least over every listed join into B (its own deep list and each A listing B) and the
+    bound over the joins neither end lists, as reading every listed join gives it. From a row a
+    few segments lead, only their extra joins are read; where many sources can lower some B (its
+    own predecessors all dear, the cheap sources those whose own lists end highest), every one."""
+    f = random_library(300, seed=8).features
+    graph = build_graph(f, k=4, deep=8)
+    relaxer = LayerRelaxer(graph, beta=0.5)
+    rng = np.random.default_rng(2)
+    if leading == "few":
+        cost = (10 + rng.random(300)).astype(np.float32)
+        cost[rng.choice(300, 3, replace=False)] = rng.random(3) * 1e-3
+    else:
+        b = int(np.argmin(graph.pred_cost[:, -1]))
+        cheap = [a for a in np.argsort(-graph.succ_cost[:, -1]) if a not in graph.pred[b] and a != b][:150]
+        cost = np.full(300, 100, np.float32)
+        cost[cheap] = rng.random(150) * 0.1
+    W = (0.5 * dense(f)).astype(np.float32)
+    own, listed = np.zeros_like(W, bool), np.zeros_like(W, bool)
+    rows = np.arange(300)[:, None]
+    own[graph.pred, rows] = True  # (A, B): A among B's 8 cheapest predecessors
+    listed[graph.pred, rows] = listed[rows, graph.succ] = True  # or B among A's 8 cheapest successors
+    floor_in, floor_out = W[graph.pred[:, -1], np.arange(300)], W[np.arange(300), graph.succ[:, -1]]
+    unlisted = cost[:, None] + np.maximum(floor_in[None, :], floor_out[:, None])
+    expected = np.where(listed, cost[:, None] + W, unlisted).min(axis=0)
+    assert (expected < np.where(own, cost[:, None] + W, unlisted).min(axis=0)).any()  # B's own list is not all
+    low, read = relaxer.second.lower(cost)
+    np.testing.assert_array_equal(low, expected)
+    assert (read < relaxer.second.n_joins) == (leading == "few")
+
+
 @pytest.mark.parametrize("bounded", [False, True])
 @pytest.mark.parametrize("structured", [True, False])
 @pytest.mark.parametrize("pins", [{}, {0: 7, 20: 3}, {11: 40}])
@@ -247,16 +279,16 @@ def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_g
     cached_graph(f, k=6, deep=12)
     graph = cached_graph(f, k=6, deep=12)  # as a later run opens it
     from core import cache
-    for depth in (6, 12):
-        expected = fresh.in_edges(depth)
-        got = graph.in_edges(depth)
+    for depth, own in ((6, True), (12, True), (12, False)):
+        expected = fresh.in_edges(depth, own)
+        got = graph.in_edges(depth, own)
         assert all(np.array_equal(a, b) for a, b in zip(got, expected))
-        key = f"{graph.key}-in-{depth}-{transitions.GROUPED_VERSION}"
+        key = f"{graph.key}-in-{depth}{'' if own else '-extra'}-{transitions.GROUPED_VERSION}"
         stored = cache.load_arrays("transitions", key)
         assert all(np.array_equal(stored[n], a) for n, a in zip(("src", "starts", "cost"), expected))
         cache.save_arrays("transitions", key, {"src": stored["src"][:5], "starts": stored["starts"],
                                                "cost": stored["cost"]})  # damaged
-        again = cached_graph(f, k=6, deep=12).in_edges(depth)
+        again = cached_graph(f, k=6, deep=12).in_edges(depth, own)
         assert all(np.array_equal(a, b) for a, b in zip(again, expected))
     # and the layer step over them is the dense one
     cost = np.random.default_rng(3).random(300).astype(np.float32)
