@@ -132,6 +132,10 @@ class Filler:
     # (side, bar, pin) of a run's end -> {bar: (lower, listed) rows}, the bound rows RunTables._bound
     # makes from that end's own row (``RunTables.kept_bounds``)
     _bounds: OrderedDict = field(default_factory=OrderedDict, repr=False)
+    # (side, bar, pin) of a run's end -> the solve that first had it (a pin kept through solves
+    # is likelier to stay than one just set), for the last RUN_CACHE ends
+    _ends: OrderedDict = field(default_factory=OrderedDict, repr=False)
+    _solves: int = 0
 
     def __post_init__(self) -> None:
         if self.graph is None:
@@ -195,10 +199,13 @@ class Filler:
         if self.bounds_pay() and max(len(tables.arrive), len(tables.leave)) < b - a:
             # bounded rows are computed from one end with bounds from the other, and only the
             # bounds are kept: toward the end whose bounds reach further, at first toward the
-            # song's end or start when the run reaches one (the end no pin change moves)
+            # song's end or start when the run reaches one (the end no pin change moves), else
+            # toward the pin kept through more solves (the one the user is not changing)
             left_bounds, right_bounds = (len(kept or ()) for kept in tables.kept_bounds)
             reach = right_bounds - left_bounds
-            bar = b - 1 if reach > 0 or (reach == 0 and right is None) else a
+            if reach == 0 and (right is None or left is not None):
+                reach = 1 if right is None else self._ends[("left", a, left)] - self._ends[("right", b, right)]
+            bar = b - 1 if reach > 0 else a
         else:
             # from whichever end the kept rows reach further (a new pin inside a solved run leaves
             # one half of each new run solved already); at first, from the song's start or end
@@ -470,6 +477,13 @@ class Filler:
             segments[q] = m
         runs = self._free_runs(pins)
         self._tables = {run: t for run, t in self._tables.items() if run in runs}  # this solve's only
+        self._solves += 1
+        for a, b, left, right in runs:
+            for end in (("left", a, left), ("right", b, right)):
+                self._ends.setdefault(end, self._solves)
+                self._ends.move_to_end(end)
+        while len(self._ends) > RUN_CACHE:
+            self._ends.popitem(last=False)
         for a, b, left, right in runs:
             segments[a:b] = self._solve_run(a, b, left, right)[0]
         return segments

@@ -341,6 +341,24 @@ def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps(monkeypatch
     assert plan.total_cost == pytest.approx(dense_optimum(node, flat), rel=1e-5)
 
 
+def test_a_pin_changed_again_finds_its_runs_bounds_kept_from_the_pins_beside_it(monkeypatch):
+    """A user trying moves on one bar: the run between that pin and the next is bounded from the
+    pin kept through earlier solves, so the second change of the same pin makes no lower-bound
+    row at all; the optimum is a fresh filler's."""
+    from core.transitions import LayerRelaxer
+    lib, climax, durations, flat, graph = flat_joins(300, 24, seed=3)
+    calls = []
+    lower = LayerRelaxer.lower
+    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
+    session = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
+    for m in (7, 8, 9):
+        calls.clear()
+        plan = session.solve({5: m, 15: 3})
+    assert not calls
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
+    assert plan.total_cost == pytest.approx(fresh.solve({5: 9, 15: 3}).total_cost, rel=1e-6)
+
+
 @pytest.mark.parametrize("bounded_toward", ["start", "end"])
 def test_widened_tables_take_rows_on_where_the_bounds_from_the_other_end_reach(bounded_toward, monkeypatch):
     """Tables bounded from one end, widened: the rows of a middle bar need rows from both ends,
