@@ -129,8 +129,7 @@ class Filler:
     _tables: dict = field(default_factory=dict, repr=False)
     _forward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (a, left) -> rows of RunTables.arrive
     _backward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (b, right) -> rows of RunTables.leave
-    # (side, bar, pin) of a run's end -> {bar: (lower, listed) rows}, the bound rows RunTables._bound
-    # makes from that end's own row (``RunTables.kept_bounds``)
+    # (side, bar, pin) of a run's end -> the bound rows made from that end's own row (``EndBounds``)
     _bounds: OrderedDict = field(default_factory=OrderedDict, repr=False)
     # (side, bar, pin) of a run's end -> the solve that first had it (a pin kept through solves
     # is likelier to stay than one just set), for the last RUN_CACHE ends
@@ -201,7 +200,7 @@ class Filler:
             # bounds are kept: toward the end whose bounds reach further, at first toward the
             # song's end or start when the run reaches one (the end no pin change moves), else
             # toward the pin kept through more solves (the one the user is not changing)
-            left_bounds, right_bounds = (len(kept or ()) for kept in tables.kept_bounds)
+            left_bounds, right_bounds = (len(kept.lower) for kept in tables.kept_bounds)
             reach = right_bounds - left_bounds
             if reach == 0 and (right is None or left is not None):
                 reach = 1 if right is None else self._ends[("left", a, left)] - self._ends[("right", b, right)]
@@ -425,15 +424,16 @@ class Filler:
             return [self.pin_edge(side, pin) if pin is not None else np.zeros(self.node.shape[1], np.float32)]
         tables = RunTables(a, [self.node[q] for q in range(a, b)], kept(self._forward, (a, left), lambda: pin_row("out", left)),
                            kept(self._backward, (b, right), lambda: pin_row("in", right)),
-                           kept_bounds=(kept(self._bounds, ("left", a, left), dict),
-                                        kept(self._bounds, ("right", b, right), dict)))
+                           kept_bounds=(kept(self._bounds, ("left", a, left), EndBounds),
+                                        kept(self._bounds, ("right", b, right), EndBounds)))
         return tables.with_bans([(q, m) for q, ms in banned.items() if a <= q < b for m in ms])
 
     def _trim_rows(self) -> None:
         """Drop the least recently used kept rows and bound rows beyond KEPT_ROWS_BYTES."""
         budget = KEPT_ROWS_BYTES // (4 * self.node.shape[1])
         stores = (self._forward, self._backward, self._bounds)
-        rows = lambda st: sum(len(kept) * (2 if st is self._bounds else 1) for kept in st.values())
+        rows = lambda st: sum(len(kept.lower) + len(kept.listed) if st is self._bounds else len(kept)
+                              for kept in st.values())
         while sum(map(rows, stores)) > budget and any(stores):
             max(stores, key=rows).popitem(last=False)
 
@@ -525,6 +525,17 @@ class Filler:
 
 
 @dataclass
+class EndBounds:
+    """The bound rows made from one end of a run (its own row), by bar, kept by the filler for
+    later runs with that end: ``lower`` rows (lower bounds on the rest of the run toward that end,
+    under any threshold and ban) and ``listed`` rows (the least paths over the first lists, whose
+    cost is a bounded run's threshold; for unbanned nodes)."""
+
+    lower: dict[int, np.ndarray] = field(default_factory=dict)
+    listed: dict[int, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
 class RunTables:
     """The dynamic programme of one run of free bars, forward and backward, filled as needed.
 
@@ -555,12 +566,24 @@ class RunTables:
     # those of them made from exact rows: bounds under any threshold (the others may come from
     # bounded rows, above the truth where a path passes this threshold, so not under a wider one)
     exact_bounds: tuple[dict, dict] = field(default_factory=lambda: ({}, {}), repr=False)
-    # the filler's store of the bound rows ``_bound`` makes from the run's first and last bar's own
-    # row, by bar ({bar: (lower, listed)}: they depend only on that end and the unbanned nodes, so
-    # a later run with that end reuses them); with ``banned`` nodes only the lower rows hold (a ban
-    # only makes paths dearer) and nothing is added
-    kept_bounds: tuple[dict | None, dict | None] = (None, None)
+    # the filler's store of the bound rows made from the run's first and last bar's own row
+    # (``EndBounds``: they depend only on that end and the unbanned nodes, so a later run with that
+    # end reuses them); with ``banned`` nodes only the lower rows hold (a ban only makes paths
+    # dearer) and nothing is added
+    kept_bounds: tuple["EndBounds | None", "EndBounds | None"] = (None, None)
     banned: bool = False
+
+    def __post_init__(self) -> None:
+        # the lower rows kept from the run's ends are lower bounds under any threshold and ban:
+        # widened or banned tables start with them rather than stepping them again
+        n = len(self.nodes)
+        for kept, rows in zip(self.kept_bounds, self.exact_bounds[::-1]):
+            for q, low in (kept.lower if kept is not None else {}).items():
+                if 0 <= q - self.first < n:
+                    rows.setdefault(q - self.first, low)
+        for rows, exact in zip((self.ahead, self.behind), self.exact_bounds):
+            for p, low in exact.items():
+                rows.setdefault(p, low)
 
     @property
     def forward_to(self) -> int:
@@ -602,7 +625,7 @@ class RunTables:
         """The same run bounded by another threshold (inf: exact), from its first rows again."""
         ahead, behind = self.exact_bounds
         return RunTables(self.first, self.nodes, self.arrive[:1], self.leave[:1], threshold, dict(ahead),
-                         dict(behind), self.exact_bounds)
+                         dict(behind), self.exact_bounds, self.kept_bounds, self.banned)
 
     def steps_to(self, lo: int, hi: int) -> int:
         """The layer steps ``extended(filler, lo, hi)`` takes."""
@@ -680,10 +703,8 @@ class RunTables:
             self.extended(filler, self.first + i, self.first + self.forward_to)
             return self.leave_at(i)
         j = next((p for p in range(i, self.backward_from) if p in self.ahead), self.backward_from)
-        row = self.ahead[j] if j in self.ahead else self.leave_at(j)
-        for p in range(j - 1, i - 1, -1):
-            row = self.ahead[p] = filler.reverse_relaxer().lower(self.nodes[p + 1] + row)
-        return row
+        step = filler.reverse_relaxer()
+        return self._lower_chain(j, range(j - 1, i - 1, -1), 1, lambda row, p: step.lower(self.nodes[p + 1] + row))
 
     def _lower_arrive(self, filler: "Filler", i: int) -> np.ndarray:
         """A lower bound on arrive[i], as ``_lower_leave`` from the other end."""
@@ -695,9 +716,28 @@ class RunTables:
             self.extended(filler, self.first + self.backward_from, self.first + i)
             return self.arrive[i]
         j = next((p for p in range(i, self.forward_to, -1) if p in self.behind), self.forward_to)
-        row = self.behind[j] if j in self.behind else self.arrive[j]
-        for p in range(j + 1, i + 1):
-            row = self.behind[p] = filler.relaxer.lower(row + self.nodes[p - 1])
+        return self._lower_chain(j, range(j + 1, i + 1), 0, lambda row, p: filler.relaxer.lower(row + self.nodes[p - 1]))
+
+    def _lower_chain(self, j: int, bars: range, end: int, step) -> np.ndarray:
+        """Lower rows stepped from bar j's row (``step(row, p)`` gives bar p's) through ``bars`` into
+        ``behind`` (``end`` 0) or ``ahead`` (1); the last one. A chain from the run's first or last
+        bar's own row makes exact bounds, under any threshold: those are read from the filler's
+        kept rows of that end and added to them, while no node is banned."""
+        rows = self.ahead if end else self.behind
+        kept = self.kept_bounds[end]
+        from_end = j == (len(self.nodes) - 1 if end else 0) and kept is not None and not self.banned
+        row = rows[j] if j in rows else self.leave_at(j) if end else self.arrive[j]
+        for p in bars:
+            q = self.first + p
+            if not from_end:
+                row = step(row, p)
+            elif q in kept.lower:
+                row = kept.lower[q]
+            else:
+                row = kept.lower[q] = step(row, p)
+            rows[p] = row
+            if from_end:
+                self.exact_bounds[1 - end][p] = row
         return row
 
     def _bound(self, filler: "Filler", i: int, direction: int) -> None:
@@ -727,16 +767,15 @@ class RunTables:
             cost = float(np.min(here + (self.leave_at(i) if direction > 0 else self.arrive[i])))
         else:
             low = high = exact
+            # the unbanned listed paths may pass a ban: banned tables read no kept listed rows
+            lower, listed = ({}, {}) if kept is None else (kept.lower, {} if self.banned else kept.listed)
             for p, node in zip(bars, nodes):
-                pair = kept.get(self.first + p) if kept is not None else None
-                if pair is None:
-                    pair = step.lower(node + low), step.listed(node + high)
-                    if kept is not None and not self.banned:
-                        kept[self.first + p] = pair
-                elif self.banned:  # the unbanned listed paths may pass a ban
-                    pair = pair[0], step.listed(node + high)
-                rows[p], high = pair
-                low = rows[p]
+                q = self.first + p
+                low = lower[q] if q in lower else step.lower(node + low)
+                high = listed[q] if q in listed else step.listed(node + high)
+                if kept is not None and not self.banned:
+                    lower[q], listed[q] = low, high
+                rows[p] = low
             self.exact_bounds = (dict(self.ahead), dict(self.behind))
             walk = list(bars)[::-1][1:] + [known]  # the bars after i, in walking order
             # the walk runs toward ``known``, against the rows: over the other step's graph

@@ -359,6 +359,35 @@ def test_a_pin_changed_again_finds_its_runs_bounds_kept_from_the_pins_beside_it(
     assert plan.total_cost == pytest.approx(fresh.solve({5: 9, 15: 3}).total_cost, rel=1e-6)
 
 
+def test_tables_under_another_threshold_read_the_lower_rows_kept_from_their_runs_end(monkeypatch):
+    """The lower rows made from a run's end (its own row) hold under any threshold and ban: tables
+    of that run bounded under a wider threshold (as the repetition search makes them) keep theirs
+    for the filler, and later tables read them and step none again; banned tables keep none."""
+    from core.transitions import LayerRelaxer
+    K = 24
+    lib, climax, durations, flat, graph = flat_joins(300, K, seed=3)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
+    best = dense_optimum(f.node, flat)
+    calls = []
+    lower = LayerRelaxer.lower
+    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
+
+    def widened(banned):
+        calls.clear()
+        tables = f._new_tables(0, K, None, None, banned).with_threshold(best + 0.01 * abs(best))
+        return float(tables.extended(f, K - 1, K - 1).through(K - 1).min())
+
+    kept = f._new_tables(0, K, None, None, {}).kept_bounds[1].lower  # from the song's end
+    node = f.node.copy()
+    node[3, 5] = np.inf
+    assert widened({3: {5}}) == pytest.approx(dense_optimum(node, flat), rel=1e-5)
+    assert calls and not kept
+    assert widened({}) == pytest.approx(best, rel=1e-5)
+    assert calls and len(kept) == K - 2  # the rest after bars 1 to K - 2: the first step needs bar 1
+    assert widened({}) == pytest.approx(best, rel=1e-5)
+    assert not calls
+
+
 @pytest.mark.parametrize("bounded_toward", ["start", "end"])
 def test_widened_tables_take_rows_on_where_the_bounds_from_the_other_end_reach(bounded_toward, monkeypatch):
     """Tables bounded from one end, widened: the rows of a middle bar need rows from both ends,
