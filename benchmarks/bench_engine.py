@@ -29,7 +29,7 @@ from scipy.sparse.csgraph import dijkstra
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.connect import connect_cost_matrix  # noqa: E402
-from core.fill import Filler, brute_force, repetition_violation  # noqa: E402
+from core.fill import Fill, Filler, brute_force, repetition_violation  # noqa: E402
 from core.library import Library, Segment, SegmentFeatures  # noqa: E402
 from core.search import relevance, search_round  # noqa: E402
 from core.transitions import build_graph  # noqa: E402
@@ -138,12 +138,21 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
         t_setup, filler = timed(lambda: Filler(lib, climax, np.full(K, duration), graph=graph), repeat=1)
         pins = {10: 0, K // 2: 1}
         t_fill, plan = timed(lambda: cold(filler).solve(pins), repeat=2)
-        # moving the pin of bar 10 re-solves bars 0-9 and 11..K/2-1 only
-        t_refill, again = timed(lambda: filler.solve({10: 2, K // 2: 1}), repeat=1)
+        # moving the pin of bar 10 re-solves bars 0-9 and 11..K/2-1 only; then the same pin moved
+        # on, as a user tries moves on one bar (the median of three more)
+
+        def refills(f: Filler) -> tuple[float, float, Fill]:
+            first, again = timed(lambda: f.solve({10: 2, K // 2: 1}), repeat=1)
+            later = [timed(lambda: f.solve({10: m, K // 2: 1}), repeat=1)[0] for m in (3, 4, 5)]
+            return first, float(np.median(later)), again
+        t_refill, t_later, again = refills(filler)
+        cold(free).solve(pins)
+        t_free_refill, t_free_later, _ = refills(free)
         row = {"library": label, "segments": M, "bars": K, "graph_build_s": round(t_graph, 3),
                "graph_edges": free.relaxer.n_edges, "fill_setup_s": round(t_setup, 4),
                "fill_without_rule_s": round(t_free, 4), "fill_with_rule_s": round(t_fill, 4),
-               "refill_after_one_pin_change_s": round(t_refill, 4),
+               "refill_after_one_pin_change_s": round(t_refill, 4), "refill_same_pin_again_s": round(t_later, 4),
+               "refill_without_rule_s": [round(t_free_refill, 4), round(t_free_later, 4)],
                "layers_with_exact_joins": round(open_layers / layers, 3),
                "exact_joins_per_open_step": round(pairs / max(opened, 1), 1),
                "open_share_of_steps": round(opened / layers / M, 4),

@@ -584,7 +584,7 @@ class LayerRelaxer:
     def __post_init__(self) -> None:
         g = self.graph
         self.first = ListedJoins(g, g.k, self.beta)
-        self._second: ListedJoins | None = None
+        self._second: DeepJoins | None = None
 
     @property
     def second(self) -> "DeepJoins":
