@@ -771,8 +771,11 @@ class RunTables:
             lower, listed = ({}, {}) if kept is None else (kept.lower, {} if self.banned else kept.listed)
             for p, node in zip(bars, nodes):
                 q = self.first + p
-                low = lower[q] if q in lower else step.lower(node + low)
-                high = listed[q] if q in listed else step.listed(node + high)
+                if q not in lower and q not in listed:
+                    low, high = step.bracket(node + low, node + high)
+                else:
+                    low = lower[q] if q in lower else step.lower(node + low)
+                    high = listed[q] if q in listed else step.listed(node + high)
                 if kept is not None and not self.banned:
                     lower[q], listed[q] = low, high
                 rows[p] = low

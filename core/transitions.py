@@ -107,16 +107,21 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
     return np.concatenate(list(step_pool().map(part, bounds[:-1], bounds[1:])))
 
 
-def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray) -> np.ndarray:
+def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhile: Callable | None = None):
     """min over j of cost[src[b, j]] + weight[b, j] for each row b of src, weight [G, n]; long
-    inputs split by rows over every core."""
+    inputs split by rows over every core. With ``meanwhile``, (that, meanwhile()), the call run on
+    this thread while the other cores read."""
     def part(r0: int, r1: int) -> np.ndarray:
         return np.min(np.take(cost, src[r0:r1]) + weight[r0:r1], axis=1, initial=np.inf)
 
     if src.size < PARALLEL_JOINS or CORES == 1:
-        return part(0, len(src))
+        rows = part(0, len(src))
+        return rows if meanwhile is None else (rows, meanwhile())
     cuts = [len(src) * i // CORES for i in range(CORES + 1)]
-    return np.concatenate(list(step_pool().map(part, cuts[:-1], cuts[1:])))
+    parts = [step_pool().submit(part, a, b) for a, b in zip(cuts[:-1], cuts[1:])]
+    other = None if meanwhile is None else meanwhile()
+    rows = np.concatenate([p.result() for p in parts])
+    return rows if meanwhile is None else (rows, other)
 
 
 def step_pool() -> ThreadPoolExecutor:
@@ -523,22 +528,23 @@ class DeepJoins(ListedJoins):
         """The number of joins ``minimum(cost, targets, skip)`` reads for each target."""
         return self.own_src.shape[1] - skip + self.extra_starts[targets + 1] - self.extra_starts[targets]
 
-    def lower(self, cost: np.ndarray) -> tuple[np.ndarray, int]:
+    def lower(self, cost: np.ndarray, meanwhile: Callable | None = None) -> tuple[np.ndarray, int, object]:
         """[M] min over A of cost[A] + w(A, B) over every listed join into B and the bound over
-        the rest, exactly as reading every listed join gives it; and the joins read."""
-        low = least_per_row(cost, self.own_src, self.own_weight)
+        the rest, exactly as reading every listed join gives it; the joins read; and the result
+        of ``meanwhile()``, run on this thread while other cores read the own lists (None)."""
+        low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None))
         if self.complete:
-            return low, self.own_src.size
+            return low, self.own_src.size, other
         np.minimum(low, self.bound(cost), out=low)
         reach = np.max(low.astype(np.float64) - self.floor_in)  # float64: the differences exact
         sources = np.flatnonzero(cost < reach)
         if len(sources) * self.succ.shape[1] > len(self.extra_src):  # most would: by target
             extras = least_per_group(cost, self.extra_src, self.extra_weight, self.extra_starts[self.with_extras])
             low[self.with_extras] = np.minimum(low[self.with_extras], extras)
-            return low, self.n_joins
+            return low, self.n_joins, other
         extra = self.succ_extra[sources]
         np.minimum.at(low, self.succ[sources][extra], (cost[sources, None] + self.succ_weight[sources])[extra])
-        return low, self.own_src.size + WORK_PER_PUSHED_JOIN * extra.size
+        return low, self.own_src.size + WORK_PER_PUSHED_JOIN * extra.size, other
 
     def joins_into(self, cost: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         edges = slice(self.extra_starts[b], self.extra_starts[b + 1])
@@ -562,7 +568,7 @@ class LayerRelaxer:
     stage, ``exact_pairs`` the joins the third evaluated; ``layers`` and
     ``fallback_layers`` the steps and those with any third stage; ``work`` all of
     it in first-stage joins read (WORK_PER_STEP and the like), ``exact_work`` the part of it
-    the third stage's exact joins did.
+    the third stage's exact joins did; ``lower_rows`` counts the ``lower`` rows made.
 
     With ``within`` a step computes only what a bounded search needs (``core.fill``): B
     whose least cost is provably above within[B] come back as inf, and only B at or
@@ -580,6 +586,7 @@ class LayerRelaxer:
     fallback_layers: int = 0
     work: float = 0.0
     exact_work: float = 0.0
+    lower_rows: int = 0
 
     def __post_init__(self) -> None:
         g = self.graph
@@ -702,15 +709,26 @@ class LayerRelaxer:
         self.work += WORK_PER_STEP + self.first.n_joins
         return self.first.minimum(np.asarray(cost, np.float32))
 
+    def bracket(self, low_cost: np.ndarray, high_cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``lower(low_cost)`` and ``listed(high_cost)`` (a bounded run's two bound rows of one bar):
+        the listed row read on this thread while the other cores read the deep lists."""
+        if self.first.complete:
+            return self.lower(low_cost), self.listed(high_cost)
+        low, read, high = self.second.lower(np.asarray(low_cost, np.float32), lambda: self.listed(high_cost))
+        self.work += WORK_PER_STEP + read
+        self.lower_rows += 1
+        return low, high
+
     def lower(self, cost: np.ndarray) -> np.ndarray:
         """[M] a lower bound on ``relax(cost)``: the least over B's deep listed joins and the deep
         lists' bound over the rest (every listed join read, no exact join: the deep floors make
         bounds far tighter than the first lists', which a bounded search adds up over many bars)."""
         cost = np.asarray(cost, np.float32)
+        self.lower_rows += 1
         if self.first.complete:
             self.work += WORK_PER_STEP + self.first.n_joins
             return self.first.minimum(cost)
-        low, read = self.second.lower(cost)  # the deep lists hold the first
+        low, read, _ = self.second.lower(cost)  # the deep lists hold the first
         self.work += WORK_PER_STEP + read
         return low
 

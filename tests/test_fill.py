@@ -242,6 +242,11 @@ def flat_joins(M, K, seed):
     return lib, climax, durations, flat, graph_from_matrix(flat, k=4, deep=8)
 
 
+def lower_rows(filler):
+    """The lower-bound rows the filler's layer steps have made, both ways."""
+    return filler.relaxer.lower_rows + filler.reverse_relaxer().lower_rows
+
+
 def dense_optimum(node, joins, beta=0.5):
     """The dense programme's least cost over the node rows [K, M] with joins beta ``joins``."""
     from core.fill import layered_shortest_path
@@ -316,85 +321,77 @@ def test_a_library_that_needs_bounding_skips_the_exact_first_step_from_a_runs_en
     assert plan.total_cost == pytest.approx(dense_optimum(f.node, flat), rel=1e-5)
 
 
-def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps(monkeypatch):
+def test_a_new_pin_reuses_the_bounds_kept_from_the_end_its_run_keeps():
     """Bounded runs keep the bound rows made from each end's own row: after a new pin on bar 5, the
     run from it to the song's end is bounded with the rows the first fill made from that end, so
     only the new run of bars 0-4 makes lower-bound rows, where a fresh filler makes them for both
     runs; the optimum is the same, the dense programme's."""
-    from core.transitions import LayerRelaxer
     M, K = 300, 24
     lib, climax, durations, flat, graph = flat_joins(M, K, seed=3)
-    calls = []
-    lower = LayerRelaxer.lower
-    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
     session = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
     session.solve({})
-    calls.clear()
+    made = lower_rows(session)
     plan = session.solve({5: 7})
-    refill = len(calls)
-    calls.clear()
-    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True).solve({5: 7})
-    assert refill <= 4 < 4 + (K - 7) <= len(calls)  # a run of n bars bounded from one end: n - 1 rows
-    assert plan.total_cost == pytest.approx(fresh.total_cost, rel=1e-6)
+    refill = lower_rows(session) - made
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
+    fresh_plan = fresh.solve({5: 7})
+    assert refill <= 4 < 4 + (K - 7) <= lower_rows(fresh)  # a run of n bars bounded from one end: n - 1 rows
+    assert plan.total_cost == pytest.approx(fresh_plan.total_cost, rel=1e-6)
     node = session.node.copy()
     node[5, np.arange(M) != 7] = np.inf  # the pin
     assert plan.total_cost == pytest.approx(dense_optimum(node, flat), rel=1e-5)
 
 
-def test_a_pin_changed_again_finds_its_runs_bounds_kept_from_the_pins_beside_it(monkeypatch):
+def test_a_pin_changed_again_finds_its_runs_bounds_kept_from_the_pins_beside_it():
     """A user trying moves on one bar: the run between that pin and the next is bounded from the
     pin kept through earlier solves, so the second change of the same pin makes no lower-bound
     row at all; the optimum is a fresh filler's."""
-    from core.transitions import LayerRelaxer
     lib, climax, durations, flat, graph = flat_joins(300, 24, seed=3)
-    calls = []
-    lower = LayerRelaxer.lower
-    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
     session = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
     for m in (7, 8, 9):
-        calls.clear()
+        made = lower_rows(session)
         plan = session.solve({5: m, 15: 3})
-    assert not calls
+    assert lower_rows(session) == made
     fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
     assert plan.total_cost == pytest.approx(fresh.solve({5: 9, 15: 3}).total_cost, rel=1e-6)
 
 
-def test_tables_under_another_threshold_read_the_lower_rows_kept_from_their_runs_end(monkeypatch):
+def test_tables_under_another_threshold_read_the_lower_rows_kept_from_their_runs_end():
     """The lower rows made from a run's end (its own row) hold under any threshold and ban: tables
     of that run bounded under a wider threshold (as the repetition search makes them) keep theirs
     for the filler, and later tables read them and step none again; banned tables keep none."""
-    from core.transitions import LayerRelaxer
     K = 24
     lib, climax, durations, flat, graph = flat_joins(300, K, seed=3)
     f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=True)
     best = dense_optimum(f.node, flat)
-    calls = []
-    lower = LayerRelaxer.lower
-    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
+    made = [0]
 
     def widened(banned):
-        calls.clear()
+        made[0] = lower_rows(f)
         tables = f._new_tables(0, K, None, None, banned).with_threshold(best + 0.01 * abs(best))
         return float(tables.extended(f, K - 1, K - 1).through(K - 1).min())
+
+    def stepped():
+        return lower_rows(f) > made[0]
 
     kept = f._new_tables(0, K, None, None, {}).kept_bounds[1].lower  # from the song's end
     node = f.node.copy()
     node[3, 5] = np.inf
     assert widened({3: {5}}) == pytest.approx(dense_optimum(node, flat), rel=1e-5)
-    assert calls and not kept
+    assert stepped() and not kept
     assert widened({}) == pytest.approx(best, rel=1e-5)
-    assert calls and len(kept) == K - 2  # the rest after bars 1 to K - 2: the first step needs bar 1
+    assert stepped() and len(kept) == K - 2  # the rest after bars 1 to K - 2: the first step needs bar 1
     assert widened({}) == pytest.approx(best, rel=1e-5)
-    assert not calls
+    assert not stepped()
 
 
 @pytest.mark.parametrize("bounded_toward", ["start", "end"])
-def test_widened_tables_take_rows_on_where_the_bounds_from_the_other_end_reach(bounded_toward, monkeypatch):
+def test_widened_tables_take_rows_on_where_the_bounds_from_the_other_end_reach(bounded_toward):
     """Tables bounded from one end, widened: the rows of a middle bar need rows from both ends,
     and where the lower bounds from one end reach, the rows from the other are taken on to the
     bar instead of computing lower-bound rows. The run's cost through that bar is the exact
     tables' wherever it is under the threshold, and above it elsewhere."""
-    from core.transitions import LayerRelaxer, build_graph
+    from core.transitions import build_graph
     from resources.synthetic_library import random_library
     lib, K = random_library(150, seed=5), 12
     graph = build_graph(lib.features, k=3, deep=6)
@@ -405,13 +402,11 @@ def test_widened_tables_take_rows_on_where_the_bounds_from_the_other_end_reach(b
     bar = 0 if bounded_toward == "start" else K - 1  # the rows run toward that bar
     tables.extended(f, bar, bar)
     best = float(tables.through(bar).min())
-    calls = []
-    lower = LayerRelaxer.lower
-    monkeypatch.setattr(LayerRelaxer, "lower", lambda self, cost: calls.append(1) or lower(self, cost))
+    made = lower_rows(f)
     wide = tables.with_threshold(best * 1.2).extended(f, 6, 6)
     reference = exact._new_tables(0, K, None, 5, {}).extended(exact, 6, 6).through(6)
     under = reference <= wide.threshold
-    assert under.sum() > 1 and not calls
+    assert under.sum() > 1 and lower_rows(f) == made
     np.testing.assert_allclose(wide.through(6)[under], reference[under], rtol=1e-6)
     assert (wide.through(6)[~under] > wide.threshold).all()
 

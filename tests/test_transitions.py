@@ -168,14 +168,19 @@ def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
     np.testing.assert_allclose(sharp.relax(cost, defer=True), exact, rtol=1e-6)
 
 
-def test_the_lower_and_listed_steps_bracket_the_exact_one():
+@pytest.mark.parametrize("together", [False, True])
+def test_the_lower_and_listed_steps_bracket_the_exact_one(together, monkeypatch):
+    """Each alone, or both at once (``bracket``: the listed row read while other cores read the
+    deep lists, as a bounded run makes them)."""
+    monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)  # the deep lists read on every core
     f = random_library(300, seed=8).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
     cost = (np.random.default_rng(1).random(300) * 2).astype(np.float32)
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
-    low, high = relaxer.lower(cost), relaxer.listed(cost)
+    low, high = relaxer.bracket(cost, cost) if together else (relaxer.lower(cost), relaxer.listed(cost))
     assert (low <= exact * (1 + 1e-6)).all() and (high >= exact * (1 - 1e-6)).all()
     assert (low < exact * (1 - 1e-3)).any() and (high > exact * (1 + 1e-3)).any()  # neither is the step itself
+    assert relaxer.lower_rows == 1
 
 
 @pytest.mark.parametrize("leading", ["few", "many"])
@@ -205,7 +210,7 @@ def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading)
     unlisted = cost[:, None] + np.maximum(floor_in[None, :], floor_out[:, None])
     expected = np.where(listed, cost[:, None] + W, unlisted).min(axis=0)
     assert (expected < np.where(own, cost[:, None] + W, unlisted).min(axis=0)).any()  # B's own list is not all
-    low, read = relaxer.second.lower(cost)
+    low, read, _ = relaxer.second.lower(cost)
     np.testing.assert_array_equal(low, expected)
     assert (read < relaxer.second.n_joins) == (leading == "few")
 
