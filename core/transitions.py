@@ -107,20 +107,24 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
     return np.concatenate(list(step_pool().map(part, bounds[:-1], bounds[1:])))
 
 
-def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhile: Callable | None = None):
+def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhile: Callable | None = None,
+                  meanwhile_joins: int = 0):
     """min over j of cost[src[b, j]] + weight[b, j] for each row b of src, weight [G, n]; long
-    inputs split by rows over every core. With ``meanwhile``, (that, meanwhile()), the call run on
-    this thread while the other cores read."""
+    inputs split by rows over every core. With ``meanwhile``, (that, meanwhile()): the call, about
+    ``meanwhile_joins`` joins of work, runs on this thread, which reads fewer rows for it."""
     def part(r0: int, r1: int) -> np.ndarray:
         return np.min(np.take(cost, src[r0:r1]) + weight[r0:r1], axis=1, initial=np.inf)
 
     if src.size < PARALLEL_JOINS or CORES == 1:
         rows = part(0, len(src))
         return rows if meanwhile is None else (rows, meanwhile())
-    cuts = [len(src) * i // CORES for i in range(CORES + 1)]
+    # every core the same share of the work: this thread's rows less the call's joins
+    share = (src.size + meanwhile_joins) / CORES
+    mine = int(np.clip((share - meanwhile_joins) / src.shape[1], 0, len(src)))
+    cuts = [mine + (len(src) - mine) * i // (CORES - 1) for i in range(CORES)]
     parts = [step_pool().submit(part, a, b) for a, b in zip(cuts[:-1], cuts[1:])]
     other = None if meanwhile is None else meanwhile()
-    rows = np.concatenate([p.result() for p in parts])
+    rows = np.concatenate([part(0, mine)] + [p.result() for p in parts])
     return rows if meanwhile is None else (rows, other)
 
 
@@ -528,11 +532,13 @@ class DeepJoins(ListedJoins):
         """The number of joins ``minimum(cost, targets, skip)`` reads for each target."""
         return self.own_src.shape[1] - skip + self.extra_starts[targets + 1] - self.extra_starts[targets]
 
-    def lower(self, cost: np.ndarray, meanwhile: Callable | None = None) -> tuple[np.ndarray, int, object]:
+    def lower(self, cost: np.ndarray, meanwhile: Callable | None = None,
+              meanwhile_joins: int = 0) -> tuple[np.ndarray, int, object]:
         """[M] min over A of cost[A] + w(A, B) over every listed join into B and the bound over
         the rest, exactly as reading every listed join gives it; the joins read; and the result
-        of ``meanwhile()``, run on this thread while other cores read the own lists (None)."""
-        low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None))
+        of ``meanwhile()`` (about ``meanwhile_joins`` of work), run on this thread while other
+        cores read the own lists (None)."""
+        low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None), meanwhile_joins)
         if self.complete:
             return low, self.own_src.size, other
         np.minimum(low, self.bound(cost), out=low)
@@ -714,7 +720,8 @@ class LayerRelaxer:
         the listed row read on this thread while the other cores read the deep lists."""
         if self.first.complete:
             return self.lower(low_cost), self.listed(high_cost)
-        low, read, high = self.second.lower(np.asarray(low_cost, np.float32), lambda: self.listed(high_cost))
+        low, read, high = self.second.lower(np.asarray(low_cost, np.float32), lambda: self.listed(high_cost),
+                                            self.first.n_joins)
         self.work += WORK_PER_STEP + read
         self.lower_rows += 1
         return low, high

@@ -168,11 +168,13 @@ def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
     np.testing.assert_allclose(sharp.relax(cost, defer=True), exact, rtol=1e-6)
 
 
+@pytest.mark.parametrize("cores", [1, 2, 3])
 @pytest.mark.parametrize("together", [False, True])
-def test_the_lower_and_listed_steps_bracket_the_exact_one(together, monkeypatch):
+def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monkeypatch):
     """Each alone, or both at once (``bracket``: the listed row read while other cores read the
     deep lists, as a bounded run makes them)."""
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)  # the deep lists read on every core
+    monkeypatch.setattr(transitions, "CORES", cores)
     f = random_library(300, seed=8).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
     cost = (np.random.default_rng(1).random(300) * 2).astype(np.float32)
