@@ -212,10 +212,16 @@ class Library:
 
     def similarity(self, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
         """Sim [len(rows), len(cols)] in [0, 1]: exp(-|shape_a - shape_b|^2 / sim_scale)."""
+        return self.similarity_of(self.shape_distance(rows, cols))
+
+    def shape_distance(self, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
+        """|shape_a - shape_b|^2 [len(rows), len(cols)] (every segment without ``cols``)."""
         shape, sq = self.features.shape, self._shape_sq
-        a = shape[rows]
         b, b_sq = (shape, sq) if cols is None else (shape[cols], sq[cols])
-        d2 = sq[rows][:, None] + b_sq[None, :] - 2 * a @ b.T
+        return sq[rows][:, None] + b_sq[None, :] - 2 * shape[rows] @ b.T
+
+    def similarity_of(self, d2: np.ndarray) -> np.ndarray:
+        """Sim of squared shape distances ``d2`` (any shape): decreasing in them."""
         return np.exp(-np.maximum(d2, 0) / self.features.sim_scale)
 
 
