@@ -95,7 +95,7 @@ def search_round(lib: Library, rel: np.ndarray, shown: list[int], liked: list[in
                 continue
             d = min_d[block]
             if picks:
-                d = np.minimum(d, (1.0 - lib.similarity(np.array(picks), block)).min(axis=0))
+                d = np.minimum(d, 1.0 - lib.similarity_of(lib.shape_distance(np.array(picks), block).min(axis=0)))
             exact = rho * rel[block] + (1 - rho) * (t * d + (1 - t) * like_sim[block])
             top = float(exact.max())
             m = int(block[exact == top].min())
