@@ -202,8 +202,10 @@ class Filler:
             # toward the pin kept through more solves (the one the user is not changing)
             left_bounds, right_bounds = (len(kept.lower) for kept in tables.kept_bounds)
             reach = right_bounds - left_bounds
-            if reach == 0 and (right is None or left is not None):
-                reach = 1 if right is None else self._ends[("left", a, left)] - self._ends[("right", b, right)]
+            if reach == 0 and right is None:
+                reach = 1
+            elif reach == 0 and left is not None:  # a run solved outside ``solve`` counts as new
+                reach = self._ends.get(("left", a, left), self._solves) - self._ends.get(("right", b, right), self._solves)
             bar = b - 1 if reach > 0 else a
         else:
             # from whichever end the kept rows reach further (a new pin inside a solved run leaves
