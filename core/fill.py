@@ -695,8 +695,9 @@ class RunTables:
         """A lower bound on leave_at(i): the row itself where computed (a bounded row is above the
         true one only where the path through it passes the threshold), else a lower-bound row.
         Bounded tables whose lower bounds on arrive reach bar i take their backward rows on to
-        it instead (a bounded step reads a few segments' joins, a ``lower`` row every listed
-        join); otherwise ``lower`` steps back from the last computed row."""
+        it instead (a bounded step reads a few segments' joins, a ``lower`` row every segment's
+        own deep list); otherwise ``lower`` steps back from the last computed row (the rows
+        kept from the run's end, where the chain starts there)."""
         if i >= self.backward_from:
             return self.leave_at(i)
         if i in self.ahead:

@@ -728,8 +728,8 @@ class LayerRelaxer:
 
     def lower(self, cost: np.ndarray) -> np.ndarray:
         """[M] a lower bound on ``relax(cost)``: the least over B's deep listed joins and the deep
-        lists' bound over the rest (every listed join read, no exact join: the deep floors make
-        bounds far tighter than the first lists', which a bounded search adds up over many bars)."""
+        lists' bound over the rest (``DeepJoins.lower``; no exact join: the deep floors make bounds
+        far tighter than the first lists', which a bounded search adds up over many bars)."""
         cost = np.asarray(cost, np.float32)
         self.lower_rows += 1
         if self.first.complete:
