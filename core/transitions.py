@@ -517,8 +517,7 @@ class DeepJoins(ListedJoins):
     def minimum(self, cost: np.ndarray, targets: np.ndarray, skip: int = 0) -> np.ndarray:
         """The least cost[A] + w(A, B) over the listed in-edges of each of ``targets``, less its
         ``skip`` cheapest predecessors (a shallower list's, read already)."""
-        best = np.min(np.take(cost, self.own_src[targets, skip:]) + self.own_weight[targets, skip:], axis=1,
-                      initial=np.inf)
+        best = self.own_minimum(cost, targets, slice(skip, None))
         n = self.extra_starts[targets + 1] - self.extra_starts[targets]
         some = np.flatnonzero(n)
         if len(some):
@@ -527,6 +526,11 @@ class DeepJoins(ListedJoins):
             edges = np.repeat(self.extra_starts[targets[some]] - offsets, n) + np.arange(n.sum())
             best[some] = np.minimum(best[some], least_per_group(cost, self.extra_src, self.extra_weight, offsets, edges))
         return best
+
+    def own_minimum(self, cost: np.ndarray, targets: np.ndarray, places: slice) -> np.ndarray:
+        """The least cost[A] + w(A, B) over the ``places`` of each target's own list."""
+        return np.min(np.take(cost, self.own_src[targets, places]) + self.own_weight[targets, places], axis=1,
+                      initial=np.inf)
 
     def lengths(self, targets: np.ndarray, skip: int = 0) -> np.ndarray:
         """The number of joins ``minimum(cost, targets, skip)`` reads for each target."""
@@ -634,10 +638,12 @@ class LayerRelaxer:
         else:
             sources = np.flatnonzero(cost < np.inf)
             if len(sources) * self.graph.succ.shape[1] <= first.n_joins:
-                # the targets the sources' own lists leave open read theirs, as below
+                # the targets the sources' lists leave open: the first-list joins into them that a
+                # source lists are in the row already, so only their own first lists are read
                 best, targets = self._pushed(cost, sources, needed, within)
-                best[targets] = np.minimum(best[targets], first.minimum(cost, targets))
-                self.work += int(first.lengths(targets).sum())
+                k = self.graph.k
+                best[targets] = np.minimum(best[targets], self.second.own_minimum(cost, targets, slice(k)))
+                self.work += k * len(targets)
             else:
                 # no join into B is cheaper than its cheapest: most B of a bounded search are not read at all
                 targets = np.flatnonzero(np.min(cost) + first.least_in <= within)
