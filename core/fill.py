@@ -205,7 +205,8 @@ class Filler:
             if reach == 0 and right is None:
                 reach = 1
             elif reach == 0 and left is not None:  # a run solved outside ``solve`` counts as new
-                reach = self._ends.get(("left", a, left), self._solves) - self._ends.get(("right", b, right), self._solves)
+                since = [self._ends.get(end, self._solves) for end in (("left", a, left), ("right", b, right))]
+                reach = since[0] - since[1]
             bar = b - 1 if reach > 0 else a
         else:
             # from whichever end the kept rows reach further (a new pin inside a solved run leaves
@@ -719,7 +720,8 @@ class RunTables:
             self.extended(filler, self.first + self.backward_from, self.first + i)
             return self.arrive[i]
         j = next((p for p in range(i, self.forward_to, -1) if p in self.behind), self.forward_to)
-        return self._lower_chain(j, range(j + 1, i + 1), 0, lambda row, p: filler.relaxer.lower(row + self.nodes[p - 1]))
+        step = filler.relaxer
+        return self._lower_chain(j, range(j + 1, i + 1), 0, lambda row, p: step.lower(row + self.nodes[p - 1]))
 
     def _lower_chain(self, j: int, bars: range, end: int, step) -> np.ndarray:
         """Lower rows stepped from bar j's row (``step(row, p)`` gives bar p's) through ``bars`` into

@@ -46,7 +46,8 @@ from .errors import Cancelled
 from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
-GROUPED_VERSION = 2  # of the cached grouping of listed joins by target (``TransitionGraph.in_edges``); 2: whole lists only
+# of the cached grouping of listed joins by target (``TransitionGraph.in_edges``); 2: whole lists only
+GROUPED_VERSION = 2
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 PAIRS_PER_BLOCK = 2048  # exact joins computed at a time
@@ -256,6 +257,11 @@ class TransitionGraph:
                 and len(stored["starts"]) == self.n_segments + 1 and len(stored["src"]) == stored["starts"][-1]:
             cached = stored["src"], stored["starts"], stored["cost"]
         else:
+            if stored is not None:
+                log.warning("the cached grouped joins %s of a transition graph are damaged; grouping them again",
+                            key[:12])
+            elif key is not None:  # a new graph, or one cached before this grouping's version
+                log.info("grouping the listed joins of transition graph %s (kept in the cache)", key[:12])
             cached = self._grouped(depth, own)
             if key is not None:
                 cache.save_arrays("transitions", key, dict(zip(("src", "starts", "cost"), cached)), compress=False)
@@ -524,7 +530,8 @@ class DeepJoins(ListedJoins):
             n = n[some]
             offsets = np.cumsum(n) - n
             edges = np.repeat(self.extra_starts[targets[some]] - offsets, n) + np.arange(n.sum())
-            best[some] = np.minimum(best[some], least_per_group(cost, self.extra_src, self.extra_weight, offsets, edges))
+            extras = least_per_group(cost, self.extra_src, self.extra_weight, offsets, edges)
+            best[some] = np.minimum(best[some], extras)
         return best
 
     def own_minimum(self, cost: np.ndarray, targets: np.ndarray, places: slice) -> np.ndarray:

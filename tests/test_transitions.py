@@ -280,7 +280,7 @@ def test_the_graph_is_cached_by_content_and_a_damaged_entry_is_rebuilt(caplog):
     assert graph_key(other, 10) != key
 
 
-def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_grouped_again():
+def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_grouped_again(caplog):
     f = random_library(300, seed=10).features
     fresh = build_graph(f, k=6, deep=12)  # not cached: its joins are grouped in memory only
     cached_graph(f, k=6, deep=12)
@@ -295,7 +295,10 @@ def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_g
         assert all(np.array_equal(stored[n], a) for n, a in zip(("src", "starts", "cost"), expected))
         cache.save_arrays("transitions", key, {"src": stored["src"][:5], "starts": stored["starts"],
                                                "cost": stored["cost"]})  # damaged
-        again = cached_graph(f, k=6, deep=12).in_edges(depth, own)
+        with caplog.at_level(logging.WARNING, logger="choreo"):
+            again = cached_graph(f, k=6, deep=12).in_edges(depth, own)
+        assert "damaged" in caplog.text
+        caplog.clear()
         assert all(np.array_equal(a, b) for a, b in zip(again, expected))
     # and the layer step over them is the dense one
     cost = np.random.default_rng(3).random(300).astype(np.float32)
