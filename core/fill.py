@@ -124,8 +124,9 @@ class Filler:
     bounded: bool | None = None
     _tally: tuple[int, float, float] = (0, 0.0, 0.0)  # exact steps measured, their exact-join and other work
     _runs: OrderedDict = field(default_factory=OrderedDict, repr=False)
-    # (a, b, left, right) -> RunTables of the last solve's runs, as solved: where the repetition
-    # search branches in a run it has not banned in yet, every branch starts from these
+    # ((a, b, left, right), bans in it) -> RunTables of the last solve's runs, as solved (no bans)
+    # and as the repetition search branched in them: every branch with those bans in the run
+    # starts from these, in this solve and the next while the run stays
     _tables: dict = field(default_factory=dict, repr=False)
     _forward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (a, left) -> rows of RunTables.arrive
     _backward: OrderedDict = field(default_factory=OrderedDict, repr=False)  # (b, right) -> rows of RunTables.leave
@@ -194,7 +195,7 @@ class Filler:
             return self._runs[key]
         tables = self._new_tables(a, b, left, right, banned)
         if not banned:
-            self._tables[(a, b, left, right)] = tables
+            self._tables[((a, b, left, right), frozenset())] = tables
         if self.bounds_pay() and max(len(tables.arrive), len(tables.leave)) < b - a:
             # bounded rows are computed from one end with bounds from the other, and only the
             # bounds are kept: toward the end whose bounds reach further, at first toward the
@@ -221,7 +222,7 @@ class Filler:
         if tables.bounded and best > tables.threshold:  # float rounding only: the greedy path is feasible
             tables = tables.with_threshold(np.inf).extended(self, bar, bar)
             if not banned:
-                self._tables[(a, b, left, right)] = tables
+                self._tables[((a, b, left, right), frozenset())] = tables
             through = tables.through(bar)
             m = int(np.argmin(through))
             best = float(through[m])
@@ -271,13 +272,17 @@ class Filler:
         def key_of(banned):
             return frozenset((q, m) for q, ms in banned.items() for m in ms)
 
+        def bans_in(banned, run):
+            return frozenset((q, m) for q, ms in banned.items() if run[0] <= q < run[1] for m in ms)
+
         try:
             segments = self._solve_pinned(pins)
         except LibraryError:
             raise LibraryError("no admissible sequence of segments fills the song between its pins") from None
         # entries: (cost, order, bans, segments or the recipe for them, tables by run of the parent,
-        # bans not yet in those tables); a branch's path is recovered only when it is taken
-        root = (self.cost_terms(segments, pinned)[3], 0, {}, segments, {}, ())
+        # bans not yet in those tables, the parent's cost while the cost is only a lower bound);
+        # a branch's path is recovered only when it is taken
+        root = (self.cost_terms(segments, pinned)[3], 0, {}, segments, {}, (), None)
         seen = {key_of({})}
         relaxers = (self.relaxer, self.reverse_relaxer())
         start = sum(r.work for r in relaxers)
@@ -285,20 +290,35 @@ class Filler:
         def segments_of(entry) -> np.ndarray:
             if isinstance(entry[3], np.ndarray):
                 return entry[3]
-            parent, run, q, m = entry[3]
+            parent, run, q, m, _ = entry[3]
             trial = parent.copy()
             trial[run[0]:run[1]] = entry[4][run].best_avoiding(self, q, m)
             return trial
 
+        def made_exact(entry) -> tuple:
+            """The entry with its exact cost: a branch whose bounded tables priced it only as dearer
+            than their threshold, priced again under wider ones (shared with its siblings)."""
+            cost, order, banned, recipe, tables, pending, parent_cost = entry
+            _, run, q, m, span = recipe
+            # the tables widened for one branch serve every branch with the same bans in this run
+            key = (run, bans_in(banned, run) - {(q, m)})
+            tables[run] = self._tables[key] = self._tables.get(key, tables[run]).extended(self, *span).exact_avoiding(
+                self, q, m, *span)
+            best_run, branch = tables[run].through_avoiding(q, m)
+            return (parent_cost + branch - best_run, order, banned, recipe, tables, pending, None)
+
         def expand(entry, segments, found, allowance: float) -> list[tuple] | None:
             """The branches of ``entry`` that mend its first break ``found``, each costed exactly, or
             None when the layer steps that takes would pass ``allowance`` of work."""
-            cost, _, banned, _, inherited, pending = entry
+            cost, _, banned, _, inherited, pending, _ = entry
             tables, spans = dict(inherited), {}
             for run in {run_of[q] for q, _ in found}:
                 inside = [q for q, _ in found if run[0] <= q < run[1]]
-                own = [(q, m) for q, m in pending if run[0] <= q < run[1]]
-                tables[run] = (tables.get(run) or self._run_tables(run, banned)).with_bans(own)
+                key = (run, bans_in(banned, run))
+                if key not in self._tables:  # from the parent's, else the run's as solved
+                    own = [(q, m) for q, m in pending if run[0] <= q < run[1]] if run in tables else list(key[1])
+                    self._tables[key] = (tables.get(run) or self._run_tables(run)).with_bans(own)
+                tables[run] = self._tables[key]
                 spans[run] = (min(inside), max(inside))
             steps = sum(tables[run].steps_to(*span) for run, span in spans.items())
             if steps * (self.relaxer.n_edges + WORK_PER_STEP) > allowance:
@@ -312,15 +332,30 @@ class Filler:
                     continue
                 seen.add(key_of(child))
                 run = run_of[q]
-                tables[run] = tables[run].exact_avoiding(self, q, m, *spans[run])
                 best_run, branch = tables[run].through_avoiding(q, m)
-                if not np.isfinite(branch):
-                    continue  # no admissible sequence with these bans
-                children.append((cost + branch - best_run, len(seen), child, (segments, run, q, m), tables, ((q, m),)))
+                recipe = (segments, run, q, m, spans[run])
+                if tables[run].bounded and branch > tables[run].threshold:
+                    # dearer than the threshold, by how much is not known yet: a lower bound on the
+                    # branch, made exact only if it is ever the cheapest (``made_exact``)
+                    children.append((cost + tables[run].threshold - best_run, len(seen), child, recipe, tables,
+                                     ((q, m),), cost))
+                elif np.isfinite(branch):  # else no admissible sequence with these bans
+                    children.append((cost + branch - best_run, len(seen), child, recipe, tables, ((q, m),), None))
             return children
+
+        def make_top_exact(heap) -> None:
+            while heap and heap[0][6] is not None:
+                entry = made_exact(heap[0])
+                if np.isfinite(entry[0]):
+                    heapq.heapreplace(heap, entry)
+                else:  # no admissible sequence with these bans
+                    heapq.heappop(heap)
 
         heap = [root]
         while heap:
+            make_top_exact(heap)
+            if not heap:
+                break
             entry = heap[0]
             segments = segments_of(entry)
             found = repetition_violation(segments, pinned, *rule, every_choice=True)
@@ -333,6 +368,7 @@ class Filler:
             for child in children:
                 heapq.heappush(heap, child)
         # out of budget: the cheapest open branch, each next break mended where it is
+        make_top_exact(heap)
         segments = segments_of(heap[0] if heap else root).copy()
         mended, left = 0, set()
         for mended in range(K * max(self.repeat_window, self.repeat_run, 1)):
@@ -479,7 +515,7 @@ class Filler:
         for q, m in pins.items():
             segments[q] = m
         runs = self._free_runs(pins)
-        self._tables = {run: t for run, t in self._tables.items() if run in runs}  # this solve's only
+        self._tables = {key: t for key, t in self._tables.items() if key[0] in runs}  # this solve's only
         self._solves += 1
         for a, b, left, right in runs:
             for end in (("left", a, left), ("right", b, right)):
@@ -491,14 +527,10 @@ class Filler:
             segments[a:b] = self._solve_run(a, b, left, right)[0]
         return segments
 
-    def _run_tables(self, run: tuple[int, int, int | None, int | None],
-                    banned: dict[int, set[int]]) -> "RunTables":
-        """The tables of a run of the last solve under ``banned``: those it was solved with (their
-        rows, bounded or not, hold for every branch that bans nothing in it), else new ones."""
-        a, b = run[:2]
-        if run in self._tables and not any(a <= q < b and ms for q, ms in banned.items()):
-            return self._tables[run]
-        return self._new_tables(*run, banned)
+    def _run_tables(self, run: tuple[int, int, int | None, int | None]) -> "RunTables":
+        """The tables a run of the last solve was solved with (their rows, bounded or not, hold for
+        every branch that bans nothing in it), else new ones."""
+        return self._tables.get((run, frozenset())) or self._new_tables(*run, {})
 
     def cost_terms(self, segments: np.ndarray, pinned: set[int] = frozenset()) -> tuple[np.ndarray, ...]:
         """connect, music, stretch [K] of a given segment per bar, and the total (inf where a free bar
