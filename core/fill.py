@@ -295,16 +295,20 @@ class Filler:
             trial[run[0]:run[1]] = entry[4][run].best_avoiding(self, q, m)
             return trial
 
-        def made_exact(entry) -> tuple:
-            """The entry with its exact cost: a branch whose bounded tables priced it only as dearer
-            than their threshold, priced again under wider ones (shared with its siblings)."""
+        def priced(entry, rival: float) -> tuple:
+            """The entry priced again under wider thresholds: exact, or a lower bound of at least
+            ``rival`` (the next entry's cost), where the search takes that one first. The widened
+            tables serve every branch with the same bans in this run."""
             cost, order, banned, recipe, tables, pending, parent_cost = entry
             _, run, q, m, span = recipe
-            # the tables widened for one branch serve every branch with the same bans in this run
             key = (run, bans_in(banned, run) - {(q, m)})
-            tables[run] = self._tables[key] = self._tables.get(key, tables[run]).extended(self, *span).exact_avoiding(
-                self, q, m, *span)
+            widened = self._tables.get(key, tables[run]).extended(self, *span)
+            best_run = float(widened.through(q).min())
+            tables[run] = self._tables[key] = widened.exact_avoiding(self, q, m, *span, rival - parent_cost + best_run)
             best_run, branch = tables[run].through_avoiding(q, m)
+            if tables[run].bounded and branch > tables[run].threshold:
+                return (parent_cost + tables[run].threshold - best_run, order, banned, recipe, tables, pending,
+                        parent_cost)
             return (parent_cost + branch - best_run, order, banned, recipe, tables, pending, None)
 
         def expand(entry, segments, found, allowance: float) -> list[tuple] | None:
@@ -345,7 +349,7 @@ class Filler:
 
         def make_top_exact(heap) -> None:
             while heap and heap[0][6] is not None:
-                entry = made_exact(heap[0])
+                entry = priced(heap[0], min((e[0] for e in heap[1:3]), default=np.inf))
                 if np.isfinite(entry[0]):
                     heapq.heapreplace(heap, entry)
                 else:  # no admissible sequence with these bans
@@ -837,16 +841,19 @@ class RunTables:
         through[segment] = np.inf
         return best, float(through.min())
 
-    def exact_avoiding(self, filler: "Filler", bar: int, segment: int, lo: int, hi: int) -> "RunTables":
+    def exact_avoiding(self, filler: "Filler", bar: int, segment: int, lo: int, hi: int,
+                       enough: float = np.inf) -> "RunTables":
         """Tables whose ``through_avoiding(bar, segment)`` is exact, extended through lo..hi: these,
         or the run again under wider thresholds (bounded tables know a path dearer than their
-        threshold only as dearer), exact at last."""
+        threshold only as dearer), exact at last, or widened at least once and as far as ``enough``."""
         tables = self
         best, branch = tables.through_avoiding(bar, segment)
         while tables.bounded and branch > tables.threshold:
             gap = max(4 * (tables.threshold - best), 1e-3 * abs(best))  # 4x wider each time, or 0.1 % of it
             tables = tables.with_threshold(best + gap if gap < abs(best) else np.inf).extended(filler, lo, hi)
             best, branch = tables.through_avoiding(bar, segment)
+            if tables.threshold >= enough:
+                break
         return tables
 
     def path_through(self, filler: "Filler", bar: int, segment: int) -> np.ndarray:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from core.errors import LibraryError
-from core.fill import STRETCH_MAX, Filler, brute_force
+from core.fill import STRETCH_MAX, Filler, brute_force, repetition_violation
 from core.library import Library
 from core.transitions import graph_from_matrix
 
@@ -432,6 +432,64 @@ def test_bounded_runs_with_widened_thresholds_keep_the_exact_constrained_optimum
              for b in (True, False)]
     assert widened and plans[0].mended == plans[1].mended == 0
     assert plans[0].total_cost == pytest.approx(plans[1].total_cost, rel=1e-6)
+
+
+def branching_filler(seed, K=14):
+    """A bounded filler with short lists and short dances, whose unconstrained optimum breaks the
+    repetition rule (for these seeds)."""
+    from core.transitions import build_graph
+    from resources.synthetic_library import random_library
+    lib = random_library(150, seed=seed, bars_per_dance=4)
+    return Filler(lib, np.random.default_rng(seed).random(K), np.full(K, 2.0), graph=build_graph(lib.features, k=3, deep=6),
+                  bounded=True, repeat_window=4, repeat_run=2)
+
+
+def test_a_branch_dearer_than_its_runs_threshold_is_priced_only_when_it_is_the_cheapest(monkeypatch):
+    """No margin: every branch is dearer than its run's threshold, so it waits in the search as a
+    lower bound. Only those the search reaches are priced under wider thresholds, and the plan is
+    the one exact tables give (no budget limit: both searches end at the constrained optimum)."""
+    import core.fill
+    from core.fill import RunTables
+    monkeypatch.setattr(core.fill, "BOUND_MARGIN", 0.0)
+    monkeypatch.setattr(core.fill, "REPEAT_SEARCH_WORK", 1e12)
+    dearer, priced = set(), set()  # (bar, segment) of branches dearer than the threshold, and of those priced
+    through_avoiding, exact_avoiding = RunTables.through_avoiding, RunTables.exact_avoiding
+
+    def costing(self, bar, segment):
+        best, branch = through_avoiding(self, bar, segment)
+        if self.bounded and branch > self.threshold:
+            dearer.add((bar, segment))
+        return best, branch
+
+    def pricing(self, filler, bar, segment, *args):
+        if self.bounded and through_avoiding(self, bar, segment)[1] > self.threshold:
+            priced.add((bar, segment))
+        return exact_avoiding(self, filler, bar, segment, *args)
+    monkeypatch.setattr(RunTables, "through_avoiding", costing)
+    monkeypatch.setattr(RunTables, "exact_avoiding", pricing)
+    plan = branching_filler(0, K=30).solve({3: 5})
+    monkeypatch.setattr(core.fill, "BOUND_MARGIN", 1e-4)
+    f = branching_filler(0, K=30)
+    f.bounded = False
+    assert plan.total_cost == pytest.approx(f.solve({3: 5}).total_cost, rel=1e-6) and plan.mended == 0
+    assert priced and priced < dearer
+
+
+def test_branches_with_the_same_bans_in_a_run_share_its_tables_across_solves(monkeypatch):
+    """The tables of a run under one set of bans are kept while the run stays: the same search
+    again (one that ends at the constrained optimum, branching below its first branches) takes no
+    layer step and ends at the same plan."""
+    import core.fill
+    monkeypatch.setattr(core.fill, "REPEAT_SEARCH_WORK", 1e12)
+    f = branching_filler(0, K=30)
+    loose = Filler(f.lib, f.bar_climax, f.bar_durations, graph=f.graph, repeat_window=1, repeat_run=0).solve({3: 5})
+    assert repetition_violation(loose.segments, {3}, f._source_order(), 4, 2) is not None  # the search branches
+    plan = f.solve({3: 5})
+    assert plan.mended == 0
+    layers = f.relaxer.layers + f.reverse_relaxer().layers
+    again = f.solve({3: 5})
+    assert f.relaxer.layers + f.reverse_relaxer().layers == layers
+    assert list(again.segments) == list(plan.segments)
 
 
 @pytest.mark.parametrize("direction", [1, -1])
