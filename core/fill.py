@@ -355,7 +355,7 @@ class Filler:
                 else:  # no admissible sequence with these bans
                     heapq.heappop(heap)
 
-        heap = [root]
+        heap, plan = [root], None
         while heap:
             make_top_exact(heap)
             if not heap:
@@ -364,22 +364,25 @@ class Filler:
             segments = segments_of(entry)
             found = repetition_violation(segments, pinned, *rule, every_choice=True)
             if found is None:
-                return self.plan_of(segments, pinned)
+                plan = self.plan_of(segments, pinned)
+                break
             children = expand(entry, segments, found, REPEAT_SEARCH_WORK - (sum(r.work for r in relaxers) - start))
             if children is None:
                 break
             heapq.heappop(heap)
             for child in children:
                 heapq.heappush(heap, child)
-        # out of budget: the cheapest open branch, each next break mended where it is
-        make_top_exact(heap)
-        segments = segments_of(heap[0] if heap else root).copy()
-        mended, left = 0, set()
-        for mended in range(K * max(self.repeat_window, self.repeat_run, 1)):
-            found = repetition_violation(segments, pinned, *rule, every_choice=True)
-            if found is None or not self._mend(segments, found, rule[0], left):
-                break
-        return replace(self.plan_of(segments, pinned), mended=mended)
+        if plan is None:  # out of budget: the cheapest open branch, each next break mended where it is
+            make_top_exact(heap)
+            segments = segments_of(heap[0] if heap else root).copy()
+            mended, left = 0, set()
+            for mended in range(K * max(self.repeat_window, self.repeat_run, 1)):
+                found = repetition_violation(segments, pinned, *rule, every_choice=True)
+                if found is None or not self._mend(segments, found, rule[0], left):
+                    break
+            plan = replace(self.plan_of(segments, pinned), mended=mended)
+        self._keep_tables(runs)
+        return plan
 
     def _mend(self, segments: np.ndarray, found: list[tuple[int, int]], source: np.ndarray,
               left: set[tuple[int, int]]) -> bool:
@@ -530,6 +533,22 @@ class Filler:
         for a, b, left, right in runs:
             segments[a:b] = self._solve_run(a, b, left, right)[0]
         return segments
+
+    def _keep_tables(self, runs: list[tuple]) -> None:
+        """Keep for later solves the tables of ``runs`` only: each run's as solved, and of those the
+        repetition search made under bans (it may make hundreds) the most recent, up to
+        KEPT_ROWS_BYTES of rows."""
+        budget = KEPT_ROWS_BYTES // (4 * self.node.shape[1])
+        kept = {}
+        for key, tables in reversed(self._tables.items()):
+            if key[0] not in runs:
+                continue
+            if key[1]:
+                budget -= len(tables.arrive) + len(tables.leave)
+                if budget < 0:
+                    continue
+            kept[key] = tables
+        self._tables = dict(reversed(kept.items()))
 
     def _run_tables(self, run: tuple[int, int, int | None, int | None]) -> "RunTables":
         """The tables a run of the last solve was solved with (their rows, bounded or not, hold for

@@ -492,6 +492,23 @@ def test_branches_with_the_same_bans_in_a_run_share_its_tables_across_solves(mon
     assert list(again.segments) == list(plan.segments)
 
 
+def test_the_tables_kept_under_bans_stay_within_the_kept_rows_budget(monkeypatch):
+    """After a solve the filler keeps the search's tables under bans only up to KEPT_ROWS_BYTES
+    of rows (the most recent), and every run's tables as solved."""
+    import core.fill
+    monkeypatch.setattr(core.fill, "REPEAT_SEARCH_WORK", 1e12)
+    f = branching_filler(0, K=30)
+    f.solve({3: 5})
+    banned = [t for key, t in f._tables.items() if key[1]]
+    rows = sum(len(t.arrive) + len(t.leave) for t in banned)
+    assert len(banned) > 2
+    monkeypatch.setattr(core.fill, "KEPT_ROWS_BYTES", 4 * f.node.shape[1] * (rows // 2))
+    f.solve({3: 5})
+    kept = [t for key, t in f._tables.items() if key[1]]
+    assert 0 < sum(len(t.arrive) + len(t.leave) for t in kept) <= rows // 2
+    assert all(any(key == (run, frozenset()) for key in f._tables) for run in f._free_runs({3: 5}))
+
+
 @pytest.mark.parametrize("direction", [1, -1])
 def test_a_bounded_runs_ranked_path_is_costed_as_the_dance_plays_it(direction, monkeypatch):
     """The path the lower bounds rank cheapest walks from the bounded bar toward the run's other end,
