@@ -1,6 +1,7 @@
 """The main window: timeline, viewport, candidate grid, inspector, transport, files, undo."""
 from __future__ import annotations
 
+import logging
 import threading
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from .tasks import run_task
 from .timeline import Timeline
 from .viewport import DanceView
 
+log = logging.getLogger(__name__)
 AUTOSAVE_SECONDS = 30
 
 
@@ -81,6 +83,7 @@ class MainWindow(QMainWindow):
         self.generate_again = False  # a Generate asked for while one was running
         self.candidates_of: dict[int, list[str]] = {}
         self.busy = False
+        self.preparing: threading.Event | None = None  # stops the idle work after a generate, while it runs
         self.ready = False
         self.positions: np.ndarray | None = None
         self.settings = QSettings("ChoreoStudio", "ChoreoStudio")
@@ -539,7 +542,9 @@ class MainWindow(QMainWindow):
     def generate(self) -> None:
         if self.project._raw_song is None:
             return
-        if self.busy:  # e.g. the method changed again while the last one generated: run after it
+        if self.busy or self.preparing is not None:  # e.g. the method changed again: run after it
+            if self.preparing is not None:
+                self.preparing.set()  # the idle work gives way at once
             self.generate_again = True
             return
         self.busy = True
@@ -571,6 +576,7 @@ class MainWindow(QMainWindow):
                 QTimer.singleShot(0, self.generate)
 
         def done(result):
+            again = self.generate_again
             finish()
             if project is not self.project:
                 return
@@ -578,6 +584,8 @@ class MainWindow(QMainWindow):
             project.set_plan(plan, dance)
             self.status(f"Generated with {plan.method}: {len(plan.placements)} placements, "
                         f"total cost {plan.total_cost:.3f}")
+            if not again:
+                self.prepare_edits(method, request)
 
         def failed(message):
             finish()
@@ -589,6 +597,24 @@ class MainWindow(QMainWindow):
                 dialog.setLabelText(message)
 
         self.run(work, done, failed, progress)
+
+    def prepare_edits(self, method, request) -> None:
+        """Idle time after a generate: the method readies itself for the next pin change
+        (``Method.prepare_edits``) on a worker; a generate asked for meanwhile stops it and runs
+        after it. It only saves time later, so a failure is logged, not shown."""
+        stop = self.preparing = threading.Event()
+
+        def finish(_=None):
+            self.preparing = None
+            if self.generate_again:
+                self.generate_again = False
+                QTimer.singleShot(0, self.generate)
+
+        def failed(message):
+            log.warning("readying %s for the next change failed: %s", method.name, message)
+            finish()
+
+        self.run(lambda progress: method.prepare_edits(request, stop.is_set), finish, failed)
 
     # -- transport ------------------------------------------------------------------------------------------
     def _tick(self) -> None:
@@ -861,6 +887,8 @@ class MainWindow(QMainWindow):
             event.ignore()
             return
         self.closed = True
+        if self.preparing is not None:
+            self.preparing.set()
         self.frame_timer.stop()
         self.autosave_timer.stop()
         self.project.unsubscribe(self.on_project_changed)

@@ -148,11 +148,21 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
         t_refill, t_later, again = refills(filler)
         cold(free).solve(pins)
         t_free_refill, t_free_later, _ = refills(free)
+
+        def prepared_refill(f: Filler) -> tuple[float, float]:
+            """The studio's idle work after a fill (``Filler.prepare``), then the first move of a pin."""
+            cold(f).solve(pins)
+            t_prepare, _ = timed(lambda: f.prepare(pins), repeat=1)
+            return t_prepare, timed(lambda: f.solve({10: 2, K // 2: 1}), repeat=1)[0]
+        t_prepare, t_prepared = prepared_refill(filler)
+        t_free_prepare, t_free_prepared = prepared_refill(free)
         row = {"library": label, "segments": M, "bars": K, "graph_build_s": round(t_graph, 3),
                "graph_edges": free.relaxer.n_edges, "fill_setup_s": round(t_setup, 4),
                "fill_without_rule_s": round(t_free, 4), "fill_with_rule_s": round(t_fill, 4),
                "refill_after_one_pin_change_s": round(t_refill, 4), "refill_same_pin_again_s": round(t_later, 4),
                "refill_without_rule_s": [round(t_free_refill, 4), round(t_free_later, 4)],
+               "idle_preparation_s": [round(t_prepare, 4), round(t_free_prepare, 4)],
+               "refill_after_idle_preparation_s": [round(t_prepared, 4), round(t_free_prepared, 4)],
                "layers_with_exact_joins": round(open_layers / layers, 3),
                "exact_joins_per_open_step": round(pairs / max(opened, 1), 1),
                "open_share_of_steps": round(opened / layers / M, 4),

@@ -474,6 +474,19 @@ class Filler:
                                         kept(self._bounds, ("right", b, right), EndBounds)))
         return tables.with_bans([(q, m) for q, ms in banned.items() if a <= q < b for m in ms])
 
+    def prepare(self, pins: dict[int, int], should_stop=lambda: False) -> bool:
+        """Idle time after a solve with ``pins``: for a bounded filler, make the lower-bound rows from
+        both ends of every run, so that moving any one pin next finds its runs' bounds from their
+        other ends kept (else its first move makes a chain of them: about 30 ms on a real-capture
+        library of 2,250 segments). Stops between rows once ``should_stop()``; whether all were made."""
+        if not self.bounds_pay():
+            return True
+        for run in self._free_runs(pins):
+            if run[1] - run[0] > 1 and not self._new_tables(*run, {}).keep_bounds_from_ends(self, should_stop):
+                return False
+        self._trim_rows()
+        return True
+
     def _trim_rows(self) -> None:
         """Drop the least recently used kept rows and bound rows beyond KEPT_ROWS_BYTES."""
         budget = KEPT_ROWS_BYTES // (4 * self.node.shape[1])
@@ -762,8 +775,7 @@ class RunTables:
             self.extended(filler, self.first + i, self.first + self.forward_to)
             return self.leave_at(i)
         j = next((p for p in range(i, self.backward_from) if p in self.ahead), self.backward_from)
-        step = filler.reverse_relaxer()
-        return self._lower_chain(j, range(j - 1, i - 1, -1), 1, lambda row, p: step.lower(self.nodes[p + 1] + row))
+        return self._lower_chain(j, range(j - 1, i - 1, -1), 1, self._lower_step(filler, 1))
 
     def _lower_arrive(self, filler: "Filler", i: int) -> np.ndarray:
         """A lower bound on arrive[i], as ``_lower_leave`` from the other end."""
@@ -775,8 +787,26 @@ class RunTables:
             self.extended(filler, self.first + self.backward_from, self.first + i)
             return self.arrive[i]
         j = next((p for p in range(i, self.forward_to, -1) if p in self.behind), self.forward_to)
-        step = filler.relaxer
-        return self._lower_chain(j, range(j + 1, i + 1), 0, lambda row, p: step.lower(row + self.nodes[p - 1]))
+        return self._lower_chain(j, range(j + 1, i + 1), 0, self._lower_step(filler, 0))
+
+    def _lower_step(self, filler: "Filler", end: int):
+        """The step of a chain of lower rows (``_lower_chain``) from bar p's neighbour's row to bar p's,
+        into ``behind`` (``end`` 0: from bar p - 1) or ``ahead`` (1: from bar p + 1)."""
+        if end == 0:
+            return lambda row, p: filler.relaxer.lower(row + self.nodes[p - 1])
+        return lambda row, p: filler.reverse_relaxer().lower(self.nodes[p + 1] + row)
+
+    def keep_bounds_from_ends(self, filler: "Filler", should_stop) -> bool:
+        """Make the lower rows from the run's first and from its last bar's own row through the
+        whole run, kept by the filler for later runs with either end (``_lower_chain``), one row
+        at a time while ``should_stop()`` says no; whether all were made."""
+        n = len(self.nodes)
+        for end, bars in ((0, range(1, n)), (1, range(n - 2, -1, -1))):
+            for made in range(1, len(bars) + 1):
+                if should_stop():
+                    return False
+                self._lower_chain(0 if end == 0 else n - 1, bars[:made], end, self._lower_step(filler, end))
+        return True
 
     def _lower_chain(self, j: int, bars: range, end: int, step) -> np.ndarray:
         """Lower rows stepped from bar j's row (``step(row, p)`` gives bar p's) through ``bars`` into

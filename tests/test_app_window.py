@@ -574,3 +574,33 @@ def test_the_quality_panel_shows_the_report_of_the_dance_on_screen(window, qtbot
     line = f"seam jump ratio: {report['seam_jump_ratio']:.3f}"
     qtbot.waitUntil(lambda: line in window.inspector.quality.text(), timeout=30000)
     assert window.positions is window.project.stitched().positions
+
+
+def test_the_idle_work_after_a_generate_gives_way_to_the_next_one(window, qtbot, monkeypatch):
+    """After a generate the method readies itself for the next pin change on a worker; a
+    generate asked for meanwhile stops that work, runs after it, and readies the method again."""
+    import threading
+    import time
+    from core.methods.authoring import Authoring
+    w = window
+    calls, stopped = [], threading.Event()
+
+    def slow_prepare(self, request, should_stop):
+        calls.append(request)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            if should_stop():
+                stopped.set()
+                return
+            time.sleep(0.005)
+    monkeypatch.setattr(Authoring, "prepare_edits", slow_prepare)
+    w.generate_action.trigger()
+    qtbot.waitUntil(lambda: not w.busy and w.preparing is not None and len(calls) == 1, timeout=30000)
+    pinned = w.project.library.segments[9].id
+    w.select_bar(1)
+    w.grid.selected = pinned
+    w.grid.set_button.click()
+    w.generate_action.trigger()
+    qtbot.waitUntil(stopped.is_set, timeout=5000)
+    qtbot.waitUntil(lambda: w.project.plan.placements[1].segment == pinned and len(calls) == 2, timeout=30000)
+    assert calls[1].pinned_bars() == {1: w.project.library.index(pinned)}

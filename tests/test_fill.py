@@ -255,6 +255,36 @@ def dense_optimum(node, joins, beta=0.5):
     return layered_shortest_path(list(node), [W] * (len(node) - 1))[1]
 
 
+def test_a_prepared_filler_moves_a_pin_with_no_lower_bound_row():
+    """Both pins new at the first solve: the run between them is bounded toward the first, so
+    moving that one leaves no bounds kept for the run (an unprepared twin makes a chain of
+    lower-bound rows). After ``prepare`` every run has its bounds from both ends kept: the move
+    makes no lower-bound row and finds a fresh exact filler's cost."""
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    pins, moved, moved_to = {6: 40, 13: 90}, 6, 41
+    fillers = [Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0) for _ in range(2)]
+    for f in fillers:
+        f.solve(pins)
+        assert f.bounds_pay()
+    prepared, unprepared = fillers
+    assert prepared.prepare(pins)
+    rows = [lower_rows(f) for f in fillers]
+    plans = [f.solve({**pins, moved: moved_to}) for f in fillers]
+    assert lower_rows(prepared) == rows[0] and lower_rows(unprepared) > rows[1]
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=False)
+    expected = fresh.solve({**pins, moved: moved_to}).total_cost
+    assert plans[0].total_cost == pytest.approx(expected, rel=1e-6)
+
+
+def test_preparing_stops_between_rows_when_asked():
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    f.solve({6: 40})
+    rows, asked = lower_rows(f), []
+    assert not f.prepare({6: 40}, should_stop=lambda: asked.append(1) or len(asked) > 3)
+    assert lower_rows(f) == rows + 3
+
+
 def test_runs_are_bounded_where_exact_joins_would_take_most_of_the_work():
     """Joins all about as good as one another (as in real libraries): the lists prove little, so
     the filler bounds its runs, computes far fewer exact joins, and finds the same optimum as the

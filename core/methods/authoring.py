@@ -37,10 +37,15 @@ class Authoring(Method):
         self._filler: Filler | None = None
         self._key: tuple | None = None
 
+    @staticmethod
+    def _key_of(request: Request) -> tuple:
+        allowed = None if request.allowed is None else np.asarray(request.allowed, bool).tobytes()
+        return id(request.song), id(request.library), allowed
+
     def filler(self, request: Request) -> Filler:
-        allowed = None if request.allowed is None else np.asarray(request.allowed, bool)
-        key = (id(request.song), id(request.library), None if allowed is None else allowed.tobytes())
+        key = self._key_of(request)
         if self._filler is None or self._key != key:
+            allowed = None if request.allowed is None else np.asarray(request.allowed, bool)
             song, lib = request.song, request.library
             bars = song.grid.bars
             filler = Filler(lib, song.bar_climax, bars[:, 1] - bars[:, 0], self.params["beta"],
@@ -56,6 +61,12 @@ class Authoring(Method):
     def generate(self, request: Request) -> Plan:
         return self.plan_of_segments(request, self.filler(request).solve(request.pinned_bars()).segments,
                                      set(request.pinned_bars()))
+
+    def prepare_edits(self, request: Request, should_stop=lambda: False) -> None:
+        """The fill's bounds from both ends of every run between the pins (``Filler.prepare``), so
+        that the next move of any one pin re-solves with no chain of lower-bound rows."""
+        if self._filler is not None and self._key == self._key_of(request):
+            self._filler.prepare(request.pinned_bars(), should_stop)
 
     def plan_of_segments(self, request: Request, segments: np.ndarray, pinned: set[int]) -> Plan:
         """The plan (and its costs) of one given segment per bar."""

@@ -163,6 +163,11 @@ class Method:
     def generate(self, request: Request) -> Plan:
         raise NotImplementedError
 
+    def prepare_edits(self, request: Request, should_stop=lambda: False) -> None:
+        """Idle time after ``generate(request)``: make the next generate after one pin change
+        faster, stopping soon once ``should_stop()`` says so (a generate is waiting). Nothing by
+        default."""
+
     def step(self, request: Request, previous: Placement | None, start: float, end: float) -> Placement:
         raise NotImplementedError
 
