@@ -150,10 +150,11 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
         t_free_refill, t_free_later, _ = refills(free)
 
         def prepared_refill(f: Filler) -> tuple[float, float]:
-            """The studio's idle work after a fill (``Filler.prepare``), then the first move of a pin."""
+            """The studio's idle work after a fill (``Filler.prepare``), then the first move of a pin
+            (to a segment not pinned before, as the first re-fill above)."""
             cold(f).solve(pins)
             t_prepare, _ = timed(lambda: f.prepare(pins), repeat=1)
-            return t_prepare, timed(lambda: f.solve({10: 2, K // 2: 1}), repeat=1)[0]
+            return t_prepare, timed(lambda: f.solve({10: 6, K // 2: 1}), repeat=1)[0]
         t_prepare, t_prepared = prepared_refill(filler)
         t_free_prepare, t_free_prepared = prepared_refill(free)
         row = {"library": label, "segments": M, "bars": K, "graph_build_s": round(t_graph, 3),
