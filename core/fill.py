@@ -312,8 +312,9 @@ class Filler:
             return (parent_cost + branch - best_run, order, banned, recipe, tables, pending, None)
 
         def expand(entry, segments, found, allowance: float) -> list[tuple] | None:
-            """The branches of ``entry`` that mend its first break ``found``, each costed exactly, or
-            None when the layer steps that takes would pass ``allowance`` of work."""
+            """The branches of ``entry`` that mend its first break ``found``, each at its exact cost or,
+            where dearer than its tables' threshold, at a lower bound; None when the layer steps
+            that takes would pass ``allowance`` of work."""
             cost, _, banned, _, inherited, pending, _ = entry
             tables, spans = dict(inherited), {}
             for run in {run_of[q] for q, _ in found}:
@@ -340,7 +341,7 @@ class Filler:
                 recipe = (segments, run, q, m, spans[run])
                 if tables[run].bounded and branch > tables[run].threshold:
                     # dearer than the threshold, by how much is not known yet: a lower bound on the
-                    # branch, made exact only if it is ever the cheapest (``made_exact``)
+                    # branch, priced only if it is ever the cheapest (``priced``)
                     children.append((cost + tables[run].threshold - best_run, len(seen), child, recipe, tables,
                                      ((q, m),), cost))
                 elif np.isfinite(branch):  # else no admissible sequence with these bans
