@@ -245,7 +245,10 @@ class Filler:
         path through that bar by any other segment: with the parent's forward and
         backward tables of the run holding the bar, every branch costs one array
         minimum. A branch's own tables are its parent's, recomputed only between
-        its ban and the bars its own branches need. The cheapest branch is expanded
+        its ban and the bars its own branches need, and shared by every branch with
+        the same bans in that run (kept for the next solve while the run stays). A
+        branch dearer than its bounded tables' threshold waits as that lower bound,
+        priced under wider ones only once it is the cheapest. The cheapest branch is expanded
         next; the first that keeps the rule is the exact optimum under it. Past the
         budget (REPEAT_SEARCH_WORK of layer-step work), the cheapest open branch
         is mended where it breaks the rule, one bar at a time (``_mend``); the
