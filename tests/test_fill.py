@@ -276,6 +276,36 @@ def test_a_prepared_filler_moves_a_pin_with_no_lower_bound_row():
     assert plans[0].total_cost == pytest.approx(expected, rel=1e-6)
 
 
+def test_a_prepared_filler_on_real_capture_moves_a_pin_at_the_dense_programmes_cost(tmp_path, shared_bvh_dir):
+    """The Perfume captures (mirrored: joins all about as good, so the filler bounds its runs):
+    after ``prepare`` a moved pin makes no lower-bound row, and the fill costs what the dense
+    programme finds with the pins."""
+    import shutil
+    from core.connect import connect_cost_matrix
+    from core.library import build_library
+    from core.transitions import build_graph
+    for path in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
+        shutil.copy(path, tmp_path / path.name)
+    lib = build_library(tmp_path, bpm=128.0, mirror=True)
+    K = 24
+    climax, d = np.random.default_rng(9).random(K), float(np.median(lib.features.duration))
+    f = Filler(lib, climax, np.full(K, d), graph=build_graph(lib.features, k=4, deep=8), repeat_window=1,
+               repeat_run=0)
+    fitting = np.flatnonzero(np.isfinite(f.node[6]) & np.isfinite(f.node[15]))
+    pins, moved = {6: int(fitting[0]), 15: int(fitting[1])}, {6: int(fitting[2])}
+    f.solve(pins)
+    assert f.bounds_pay() and f.prepare(pins)
+    rows = lower_rows(f)
+    plan = f.solve({**pins, **moved})
+    assert lower_rows(f) == rows
+    node = f.node.copy()
+    for q, m in {**pins, **moved}.items():
+        node[q] = np.where(np.arange(len(lib)) == m, node[q, m], np.inf)
+    joins = connect_cost_matrix(lib.features.exit_dir, lib.features.exit_rate, lib.features.entry_dir,
+                                lib.features.entry_rate)
+    assert plan.total_cost == pytest.approx(dense_optimum(node, joins), rel=1e-5)
+
+
 def test_preparing_stops_between_rows_when_asked():
     lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
     f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
