@@ -186,5 +186,5 @@ def test_a_stitch_reusing_the_last_one_equals_a_whole_stitch_on_real_captures(sh
         shutil.copy(f, tmp_path / f.name)
     lib = build_library(tmp_path, bpm=128.0, mirror=True)
     # the exact constrained fill may move bars far from a pin (the repetition rule reaches across
-    # the dance), so fewer of these stitches have few bars to redo: at least one must
-    assert reuses_matching_whole_stitches(lib, demo_song_path, seed=3, pins=8) >= 1
+    # the dance), so the pins are drawn where some of these stitches still have few bars to redo
+    assert reuses_matching_whole_stitches(lib, demo_song_path, seed=3, pins=8) >= 2
