@@ -56,6 +56,13 @@ REPEAT_SEARCH_WORK = 4e7
 # a bounded run's threshold: a feasible path's cost and this share of it, so that the repetition
 # search's branches (second-best paths) are mostly found exact under it too
 BOUND_MARGIN = 1e-4
+# the exact rows the idle preparation may make (``Filler.prepare``), in the units of
+# ``LayerRelaxer.work``: about 3 s on this machine in all, enough for every run of a 90-bar song
+# over a real-capture library of 2,250 segments; and no row whose exact joins cost more than
+# about 0.1 s, so that a generate asked for meanwhile waits no longer (a row of a library of
+# 20,000 segments whose joins are all about as good takes seconds: it has none)
+PREPARE_WORK = 1.2e9
+PREPARE_ROW_JOIN_WORK = 4e7
 BOUND_AFTER_STEPS = 1  # layer steps measured before the filler decides whether bounding pays
 
 
@@ -479,17 +486,23 @@ class Filler:
         return tables.with_bans([(q, m) for q, ms in banned.items() if a <= q < b for m in ms])
 
     def prepare(self, pins: dict[int, int], should_stop=lambda: False) -> bool:
-        """Idle time after a solve with ``pins``: for a bounded filler, make the lower-bound rows from
-        both ends of every run, so that moving any one pin next finds its runs' bounds from their
-        other ends kept (else its first move makes a chain of them: about 30 ms on a real-capture
-        library of 2,250 segments). Stops between rows once ``should_stop()``; whether all were made."""
+        """Idle time after a solve with ``pins``, for a bounded filler: make the lower-bound rows from
+        both ends of every run, then, within PREPARE_WORK, the exact rows from both ends. Moving
+        any one pin (or pinning a bar inside a run) next finds each new run's rows from its other
+        end kept: exact, its optimum is one array minimum away; bounds only, its first move at
+        least makes no chain of them (about 30 ms on a real-capture library of 2,250 segments).
+        Stops between rows once ``should_stop()``; whether all were made."""
         if not self.bounds_pay():
             return True
-        for run in self._free_runs(pins):
-            if run[1] - run[0] > 1 and not self._new_tables(*run, {}).keep_bounds_from_ends(self, should_stop):
-                return False
+        runs = [self._new_tables(*run, {}) for run in self._free_runs(pins) if run[1] - run[0] > 1]
+        done = all(tables.keep_bounds_from_ends(self, should_stop) for tables in runs)
+        relaxers = (self.relaxer, self.reverse_relaxer())
+        start = sum(r.work for r in relaxers)
+        spent = lambda: sum(r.work for r in relaxers) - start > PREPARE_WORK
+        # one row dearer than PREPARE_ROW_JOIN_WORK: the others would be too, so none is made
+        done = done and all(tables.keep_exact_rows(self, lambda: should_stop() or spent()) for tables in runs)
         self._trim_rows()
-        return True
+        return done
 
     def _trim_rows(self) -> None:
         """Drop the least recently used kept rows and bound rows beyond KEPT_ROWS_BYTES."""
@@ -647,6 +660,10 @@ class RunTables:
     # dearer) and nothing is added
     kept_bounds: tuple["EndBounds | None", "EndBounds | None"] = (None, None)
     banned: bool = False
+    # of bounded tables, how many rows of arrive and of leave were computed before the bounding:
+    # exact, so tables under another threshold keep them (kept rows of a run's ends, e.g. those
+    # the idle preparation makes, save the widened tables their steps)
+    exact_rows: tuple[int, int] = (1, 1)
 
     def __post_init__(self) -> None:
         # the lower rows kept from the run's ends are lower bounds under any threshold and ban:
@@ -692,15 +709,17 @@ class RunTables:
             nodes[i] = nodes[i].copy()
             nodes[i][m] = np.inf
         bars = [q - self.first for q, _ in bans]
-        return RunTables(self.first, nodes, self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)],
-                         self.threshold, dict(self.ahead), dict(self.behind), self.exact_bounds, self.kept_bounds,
-                         banned=True)
+        arrive, leave = self.arrive[:min(bars) + 1], self.leave[:len(nodes) - max(bars)]
+        exact = (min(self.exact_rows[0], len(arrive)), min(self.exact_rows[1], len(leave)))
+        return RunTables(self.first, nodes, arrive, leave, self.threshold, dict(self.ahead), dict(self.behind),
+                         self.exact_bounds, self.kept_bounds, banned=True, exact_rows=exact)
 
     def with_threshold(self, threshold: float) -> "RunTables":
-        """The same run bounded by another threshold (inf: exact), from its first rows again."""
+        """The same run bounded by another threshold (inf: exact), from its exact rows again."""
         ahead, behind = self.exact_bounds
-        return RunTables(self.first, self.nodes, self.arrive[:1], self.leave[:1], threshold, dict(ahead),
-                         dict(behind), self.exact_bounds, self.kept_bounds, self.banned)
+        arrive, leave = self.exact_rows
+        return RunTables(self.first, self.nodes, self.arrive[:arrive], self.leave[:leave], threshold, dict(ahead),
+                         dict(behind), self.exact_bounds, self.kept_bounds, self.banned, self.exact_rows)
 
     def steps_to(self, lo: int, hi: int) -> int:
         """The layer steps ``extended(filler, lo, hi)`` takes."""
@@ -812,6 +831,28 @@ class RunTables:
                 self._lower_chain(0 if end == 0 else n - 1, bars[:made], end, self._lower_step(filler, end))
         return True
 
+    def keep_exact_rows(self, filler: "Filler", should_stop) -> bool:
+        """Fill the exact rows from the run's first bar through its last and back (unbounded tables:
+        their rows are the filler's kept rows of the run's ends), one row at a time while
+        ``should_stop()`` says no and no row's exact joins pass PREPARE_ROW_JOIN_WORK; whether
+        all were made."""
+        n = len(self.nodes)
+        try:
+            for i in range(self.forward_to + 1, n):
+                if should_stop():
+                    return False
+                self.arrive.append(filler.relaxer.relax(self.forward(i - 1), np.isfinite(self.nodes[i]),
+                                                        defer_over=PREPARE_ROW_JOIN_WORK))
+            for i in range(self.backward_from - 1, -1, -1):
+                if should_stop():
+                    return False
+                self.leave.append(filler.reverse_relaxer().relax(self.nodes[i + 1] + self.leave_at(i + 1),
+                                                                 np.isfinite(self.nodes[i]),
+                                                                 defer_over=PREPARE_ROW_JOIN_WORK))
+        except ExactJoinsDeferred:
+            return False
+        return True
+
     def _lower_chain(self, j: int, bars: range, end: int, step) -> np.ndarray:
         """Lower rows stepped from bar j's row (``step(row, p)`` gives bar p's) through ``bars`` into
         ``behind`` (``end`` 0) or ``ahead`` (1); the last one. A chain from the run's first or last
@@ -844,6 +885,7 @@ class RunTables:
         costed with its exact joins (better where the short lists miss the joins that suit
         the music).
         """
+        self.exact_rows = (len(self.arrive), len(self.leave))
         self.arrive, self.leave = list(self.arrive), list(self.leave)  # the kept rows stay exact
         if direction > 0:
             step, rows, known = filler.reverse_relaxer(), self.ahead, self.backward_from

@@ -624,13 +624,14 @@ class LayerRelaxer:
         return self.first.n_joins
 
     def relax(self, cost: np.ndarray, needed: np.ndarray | None = None,
-              within: np.ndarray | None = None, defer: bool = False) -> np.ndarray:
+              within: np.ndarray | None = None, defer: bool = False, defer_over: float | None = None) -> np.ndarray:
         """best [M] = min_A cost[A] + w(A, B) for the layer costs ``cost`` [M]; with ``needed`` [M]
         bool, only those entries are exact (the others are the listed minimum, an upper bound: e.g.
         segments the next bar cannot use); with ``within`` [M], entries provably above it are inf
         and only those at or under it exact. With ``defer``, ExactJoinsDeferred is raised instead of
         a third stage once its exact joins would cost more than the rest of the step (the joins
-        computed until then are work lost, at most that much; the exception holds the row so far).
+        computed until then are work lost, at most that much; the exception holds the row so far);
+        with ``defer_over``, once they would cost more than that much work.
         ``predecessor`` recovers the minimising A of one B."""
         cost = np.asarray(cost, np.float32)
         first = self.first
@@ -679,7 +680,8 @@ class LayerRelaxer:
             work = self.work
             limit = best[open_] if within is None else np.minimum(best[open_], within[open_])
             try:
-                for a, b, value in self._unexcluded(cost, open_, limit, (work - start) if defer else None):
+                over = (work - start) if defer else defer_over
+                for a, b, value in self._unexcluded(cost, open_, limit, over):
                     np.minimum.at(best, b, value)
             except ExactJoinsDeferred:
                 raise ExactJoinsDeferred(best) from None

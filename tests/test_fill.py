@@ -276,10 +276,75 @@ def test_a_prepared_filler_moves_a_pin_with_no_lower_bound_row():
     assert plans[0].total_cost == pytest.approx(expected, rel=1e-6)
 
 
+def layer_steps(filler):
+    """The layer steps the filler has taken, both ways."""
+    return filler.relaxer.layers + filler.reverse_relaxer().layers
+
+
+@pytest.mark.parametrize("change", [{6: 41}, {10: 7}], ids=["moved pin", "new pin inside a run"])
+def test_a_prepared_filler_changes_a_pin_with_no_layer_step(change):
+    """``prepare`` makes each run's exact rows from both ends: after it, moving a pin or pinning
+    a bar inside a run finds every new run's rows from its other end kept, so the re-fill takes
+    no layer step (an unprepared twin takes some) and costs what a fresh exact filler finds."""
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    pins = {6: 40, 13: 90}
+    fillers = [Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0) for _ in range(2)]
+    for f in fillers:
+        f.solve(pins)
+    prepared, unprepared = fillers
+    assert prepared.prepare(pins)
+    steps = [layer_steps(f) for f in fillers]
+    plans = [f.solve({**pins, **change}) for f in fillers]
+    assert layer_steps(prepared) == steps[0] and layer_steps(unprepared) > steps[1]
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=False)
+    assert plans[0].total_cost == pytest.approx(fresh.solve({**pins, **change}).total_cost, rel=1e-6)
+
+
+def kept_rows(filler):
+    return sum(len(rows) for store in (filler._forward, filler._backward) for rows in store.values())
+
+
+@pytest.mark.parametrize("limit, kept", [("PREPARE_WORK", 1), ("PREPARE_ROW_JOIN_WORK", 0)])
+def test_preparing_makes_exact_rows_only_within_its_work(monkeypatch, limit, kept):
+    """With no work to spend on exact rows the preparation stops after the first (PREPARE_WORK:
+    it spent the work) or gives it up (PREPARE_ROW_JOIN_WORK: its exact joins would pass it);
+    the fill that follows is as exact."""
+    import core.fill as fill
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    f.solve({6: 40})
+    monkeypatch.setattr(fill, limit, 0.0)
+    steps, rows = layer_steps(f), kept_rows(f)
+    assert not f.prepare({6: 40})
+    assert layer_steps(f) == steps + 1 and kept_rows(f) == rows + kept
+    assert f.solve({6: 41}).total_cost == pytest.approx(
+        Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0,
+               bounded=False).solve({6: 41}).total_cost, rel=1e-6)
+
+
+def test_widened_tables_keep_the_rows_made_before_the_bounding():
+    """Bounded tables under a wider threshold start from their exact rows (those kept from the
+    run's ends), not from the run's first rows."""
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    f.solve({6: 40})
+    assert f.prepare({6: 40})
+    tables = f._new_tables(7, 20, 40, None, {5: {1}}).with_bans([(12, 3)])
+    exact = len(tables.arrive)
+    assert exact == 6  # the kept exact rows up to the ban
+    bounded = tables.extended(f, 19, 19)
+    assert bounded.bounded
+    steps = layer_steps(f)
+    wide = bounded.with_threshold(bounded.threshold * 1.5)
+    assert len(wide.arrive) == exact and layer_steps(f) == steps
+    full = bounded.with_threshold(np.inf).extended(f, 19, 19)
+    assert float(full.through(19).min()) == pytest.approx(float(bounded.through(19).min()), rel=1e-6)
+
+
 def test_a_prepared_filler_on_real_capture_moves_a_pin_at_the_dense_programmes_cost(tmp_path, shared_bvh_dir):
     """The Perfume captures (mirrored: joins all about as good, so the filler bounds its runs):
-    after ``prepare`` a moved pin makes no lower-bound row, and the fill costs what the dense
-    programme finds with the pins."""
+    after ``prepare`` a moved pin makes no lower-bound row and takes no layer step, and the fill
+    costs what the dense programme finds with the pins."""
     import shutil
     from core.connect import connect_cost_matrix
     from core.library import build_library
@@ -295,9 +360,9 @@ def test_a_prepared_filler_on_real_capture_moves_a_pin_at_the_dense_programmes_c
     pins, moved = {6: int(fitting[0]), 15: int(fitting[1])}, {6: int(fitting[2])}
     f.solve(pins)
     assert f.bounds_pay() and f.prepare(pins)
-    rows = lower_rows(f)
+    rows, steps = lower_rows(f), layer_steps(f)
     plan = f.solve({**pins, **moved})
-    assert lower_rows(f) == rows
+    assert lower_rows(f) == rows and layer_steps(f) == steps
     node = f.node.copy()
     for q, m in {**pins, **moved}.items():
         node[q] = np.where(np.arange(len(lib)) == m, node[q, m], np.inf)
