@@ -1012,29 +1012,29 @@ def repetition_violation(segments: np.ndarray, pinned: set[int], source: np.ndar
     ``every_choice``, the list of every free (bar, segment) whose change would
     mend this break.
     """
+    # over Python lists: a song's few dozen bars cost less so than in many small array calls
+    bars = np.asarray(segments).tolist()
+
+    def choices(candidates):
+        found = [(q, bars[q]) for q in candidates if q not in pinned]
+        return found if every_choice else found[0]
     last: dict[int, int] = {}
-    for q, m in enumerate(segments):
-        p = last.get(int(m))
-        if p is not None and q - p < window:
-            free = [(j, int(m)) for j in (q, p) if j not in pinned]
-            if free:
-                return free if every_choice else free[0]
-        last[int(m)] = q
-    if run < 2:
+    for q, m in enumerate(bars):
+        p = last.get(m)
+        if p is not None and q - p < window and (q not in pinned or p not in pinned):
+            return choices((q, p))
+        last[m] = q
+    if run < 2 or len(bars) < run:
         return None
-    seen: dict[tuple, int] = {}
     src = source[np.asarray(segments)]
     follows = (src[1:, 0] == src[:-1, 0]) & (src[1:, 1] == src[:-1, 1] + 1)  # bar q + 1 continues bar q
-    for q in range(run - 1, len(segments)):
-        if not follows[q - run + 1:q].all():
-            continue
-        key = tuple(int(m) for m in segments[q - run + 1:q + 1])
-        first = seen.setdefault(key, q)
-        if first <= q - run:
-            bars = list(range(q, q - run, -1)) + list(range(first, first - run, -1))
-            free = [(j, int(segments[j])) for j in bars if j not in pinned]
-            if free:
-                return free if every_choice else free[0]
+    breaks = np.concatenate(([0], np.cumsum(~follows)))  # breaks[q]: bars up to q that do not continue the one before
+    played: dict[tuple, int] = {}
+    for t in np.flatnonzero(breaks[run - 1:] == breaks[:1 - run]).tolist():  # bars t..t + run - 1 one source run
+        first = played.setdefault(tuple(bars[t:t + run]), t)  # the first start of the same source run
+        twice = list(range(t + run - 1, t - 1, -1)) + list(range(first + run - 1, first - 1, -1))
+        if first <= t - run and any(q not in pinned for q in twice):
+            return choices(twice)
     return None
 
 

@@ -101,6 +101,48 @@ def test_repetition_rule_examples():
     assert repetition_violation(np.array([1, 2, 3, 6, 7, 1, 2, 4]), set(), source, 1, 3) is None
 
 
+def first_break_by_scan(segments, pinned, source, window, run):
+    """The rule's first break, found by scanning the bars in order (the rule as stated): the
+    earliest bar whose segment was played fewer than ``window`` bars before, else the earliest
+    end of a run of ``run`` consecutive source bars played before (and ended by then), each
+    only where one of its bars is free; every free (bar, segment) choice that would mend it."""
+    last = {}
+    for q, m in enumerate(segments):
+        p = last.get(int(m))
+        if p is not None and q - p < window and [j for j in (q, p) if j not in pinned]:
+            return [(j, int(m)) for j in (q, p) if j not in pinned]
+        last[int(m)] = q
+    seen = {}
+    for q in range(run - 1, len(segments) if run >= 2 else 0):
+        bars = range(q - run + 1, q + 1)
+        if not all(tuple(source[segments[j + 1]]) == (source[segments[j]][0], source[segments[j]][1] + 1)
+                   for j in bars[:-1]):
+            continue
+        first = seen.setdefault(tuple(int(segments[j]) for j in bars), q)
+        twice = list(range(q, q - run, -1)) + list(range(first, first - run, -1))
+        if first <= q - run and [j for j in twice if j not in pinned]:
+            return [(j, int(segments[j])) for j in twice if j not in pinned]
+    return None
+
+
+def test_the_first_break_of_the_rule_is_the_one_a_scan_of_the_bars_finds():
+    """On random dances over a small library (so that repeats are common), with random pins,
+    windows and run lengths: the first break and its choices are those of the scan."""
+    rng = np.random.default_rng(4)
+    source = np.array([[d, b] for d in range(3) for b in range(4)])  # 3 dances of 4 bars
+    found = 0
+    for case in range(3000):
+        K = int(rng.integers(1, 24))
+        segments = rng.integers(0, 12, K) if case % 2 else np.minimum(np.arange(K) % 5 + rng.integers(0, 2), 11)
+        pinned = set(np.flatnonzero(rng.random(K) < 0.2).tolist())
+        window, run = int(rng.integers(0, 5)), int(rng.integers(0, 4))
+        expected = first_break_by_scan(segments, pinned, source, window, run)
+        assert repetition_violation(segments, pinned, source, window, run, every_choice=True) == expected
+        assert repetition_violation(segments, pinned, source, window, run) == (expected and expected[0])
+        found += expected is not None
+    assert 500 < found < 2500  # both kinds of case were met
+
+
 def test_a_run_through_a_bar_played_again_elsewhere_is_found_at_that_bar():
     from core.fill import repeats_a_run_at
     source = np.array([[0, b] for b in range(6)] + [[1, 0], [1, 1]])
