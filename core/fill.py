@@ -957,10 +957,11 @@ class RunTables:
         path = np.empty(n, int)
         path[i] = segment
         for j in range(i, 0, -1):
-            path[j - 1] = filler.relaxer.predecessor(self.forward(j - 1), path[j], self.arrive[j][path[j]])
+            path[j - 1] = filler.relaxer.predecessor(self.arrive[j - 1], self.nodes[j - 1], path[j],
+                                                     self.arrive[j][path[j]])
         reverse = filler.reverse_relaxer()
         for j in range(i, n - 1):
-            path[j + 1] = reverse.predecessor(self.nodes[j + 1] + self.leave_at(j + 1), path[j],
+            path[j + 1] = reverse.predecessor(self.leave_at(j + 1), self.nodes[j + 1], path[j],
                                               self.leave_at(j)[path[j]])
         return path
 

@@ -483,9 +483,12 @@ class ListedJoins:
         src = self.src[edges]
         return src, np.full(len(src), b), cost[src] + self.weight[edges]
 
-    def reaching(self, cost: np.ndarray, b: int, best: float) -> int | None:
-        """A listed A with cost[A] + w(A, b) <= ``best``, or None."""
-        src, _, vals = self.joins_into(cost, b)
+    def reaching(self, row: np.ndarray, node: np.ndarray, b: int, best: float) -> int | None:
+        """A listed A with cost[A] + w(A, b) <= ``best``, or None; cost = row + node, read only
+        at the A listed."""
+        edges = slice(self.starts[b], self.starts[b + 1])
+        src = self.src[edges]
+        vals = row[src] + node[src] + self.weight[edges]
         i = int(np.argmin(vals))
         return int(src[i]) if vals[i] <= best else None
 
@@ -754,14 +757,14 @@ class LayerRelaxer:
         self.work += WORK_PER_STEP + read
         return low
 
-    def predecessor(self, cost: np.ndarray, b: int, best: float) -> int:
-        """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b): from b's first
-        listed joins when they reach it, else the least over its deep ones and the joins their
-        bound does not exclude."""
-        cost = np.asarray(cost, np.float32)
-        a = self.first.reaching(cost, b, best)
+    def predecessor(self, row: np.ndarray, node: np.ndarray, b: int, best: float) -> int:
+        """The A with cost[A] + w(A, b) = ``best`` (the value ``relax`` gave b from cost = ``row`` +
+        ``node``, float32): from b's first listed joins when they reach it, else the least over
+        its deep ones and the joins their bound does not exclude."""
+        a = self.first.reaching(row, node, b, best)
         if a is not None or self.first.complete:
             return a
+        cost = row + node
         listed = self.second.joins_into(cost, b)
         # a hair above best: the bound's floors and the exact joins round differently in float32
         found = [listed]

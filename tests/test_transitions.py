@@ -48,14 +48,15 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread, deep):
     W = (0.5 * C).astype(np.float32)
     rng = np.random.default_rng(k)
     for trial in range(4):
-        cost = (rng.random(250) * spread).astype(np.float32)
-        cost[rng.random(250) < 0.2] = np.inf  # segments that do not fit the bar
+        row, node = (rng.random((2, 250)) * spread).astype(np.float32)
+        node[rng.random(250) < 0.2] = np.inf  # segments that do not fit the bar
+        cost = row + node
         best = relaxer.relax(cost)
         total = cost[:, None] + W
         np.testing.assert_allclose(best, total.min(axis=0), rtol=1e-6)
         for b in rng.choice(250, 20, replace=False):
-            # the predecessor reaches it
-            assert total[relaxer.predecessor(cost, b, best[b]), b] == pytest.approx(best[b], rel=1e-6)
+            # the predecessor reaches it, from the row before its node costs
+            assert total[relaxer.predecessor(row, node, b, best[b]), b] == pytest.approx(best[b], rel=1e-6)
     assert relaxer.layers == 4
 
 
