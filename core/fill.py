@@ -158,6 +158,7 @@ class Filler:
         self.node = np.where(self.fits, node, np.inf).astype(np.float32)
         self.relaxer = LayerRelaxer(self.graph, self.beta)
         self._reverse: LayerRelaxer | None = None  # over the reversed graph, for the repetition search
+        self._source: np.ndarray | None = None
         self._pin_edges: dict[tuple[str, int], np.ndarray] = {}
         empty = np.flatnonzero(self.fits.sum(axis=1) < 2)
         if len(empty):
@@ -544,7 +545,9 @@ class Filler:
 
     def _source_order(self) -> np.ndarray:
         """[M, 2] (dance, bar) of each segment: consecutive bars of one dance follow each other."""
-        return np.array([[s.dance, s.bar] for s in self.lib.segments])
+        if self._source is None:  # once: about a millisecond at 2,000 segments, every solve reads it
+            self._source = np.array([[s.dance, s.bar] for s in self.lib.segments])
+        return self._source
 
     def _solve_pinned(self, pins: dict[int, int]) -> np.ndarray:
         """The exact fill with ``pins`` and no repetition rule, one cached run at a time."""
