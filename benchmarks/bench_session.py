@@ -1,6 +1,6 @@
 """A long editing session on the Project document: memory at the start and the end, printed as JSON.
 
-    python benchmarks/bench_session.py [--cycles N] [--stitch] [--dances N]
+    python benchmarks/bench_session.py [--cycles N] [--stitch] [--idle] [--dances N]
 
 Each cycle is what a user does to one bar: a feedback round, a like, Set (a pin),
 Generate (once every segment has been shown for a bar, its rounds come back empty and
@@ -10,8 +10,9 @@ cycle also stitches the dance, as the studio does before the viewport shows it, 
 milliseconds of each stage (search, pin + generate, stitch with the joint positions the viewport
 draws) are printed, and the mean and 95th percentile of pin to picture (pin + generate + stitch, what
 the studio's worker does between Set and the viewport's new dance); memory is then not traced
-(tracing slows every allocation). ``--dances N`` uses a library of N demo-style dances (22 bars
-each) instead of the demo's.
+(tracing slows every allocation). ``--idle`` gives each cycle the studio's idle work after its
+generate (``Method.prepare_edits``, which the studio runs while the user looks), timed apart.
+``--dances N`` uses a library of N demo-style dances (22 bars each) instead of the demo's.
 """
 from __future__ import annotations
 
@@ -42,7 +43,8 @@ def main() -> None:
     if not stitch:
         tracemalloc.start()
     marks = {}
-    stages = {"search": 0.0, "pin_and_generate": 0.0, "stitch": 0.0}
+    idle = "--idle" in sys.argv
+    stages = {"search": 0.0, "pin_and_generate": 0.0, "stitch": 0.0, **({"idle": 0.0} if idle else {})}
     pictures = []
     t0 = time.perf_counter()
     for i in range(cycles):
@@ -61,6 +63,10 @@ def main() -> None:
             p.stitched()
             stages["stitch"] += time.perf_counter() - s0
             pictures.append(time.perf_counter() - t)
+        if idle:
+            t = time.perf_counter()
+            p.method_object().prepare_edits(p.request())
+            stages["idle"] += time.perf_counter() - t
         if not stitch and i in (99, cycles // 2, cycles - 1):
             marks[i + 1] = round(tracemalloc.get_traced_memory()[0] / 2 ** 20, 2)
     peak = tracemalloc.get_traced_memory()[1] if not stitch else 0
