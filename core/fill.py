@@ -500,8 +500,7 @@ class Filler:
         relaxers = (self.relaxer, self.reverse_relaxer())
         start = sum(r.work for r in relaxers)
         spent = lambda: sum(r.work for r in relaxers) - start > PREPARE_WORK
-        # one row dearer than PREPARE_ROW_JOIN_WORK: the others would be too, so none is made
-        done = done and all(tables.keep_exact_rows(self, lambda: should_stop() or spent()) for tables in runs)
+        done = all([tables.keep_exact_rows(self, lambda: should_stop() or spent()) for tables in runs]) and done
         self._trim_rows()
         return done
 
@@ -837,24 +836,23 @@ class RunTables:
     def keep_exact_rows(self, filler: "Filler", should_stop) -> bool:
         """Fill the exact rows from the run's first bar through its last and back (unbounded tables:
         their rows are the filler's kept rows of the run's ends), one row at a time while
-        ``should_stop()`` says no and no row's exact joins pass PREPARE_ROW_JOIN_WORK; whether
-        all were made."""
-        n = len(self.nodes)
-        try:
-            for i in range(self.forward_to + 1, n):
-                if should_stop():
-                    return False
-                self.arrive.append(filler.relaxer.relax(self.forward(i - 1), np.isfinite(self.nodes[i]),
-                                                        defer_over=PREPARE_ROW_JOIN_WORK))
-            for i in range(self.backward_from - 1, -1, -1):
-                if should_stop():
-                    return False
-                self.leave.append(filler.reverse_relaxer().relax(self.nodes[i + 1] + self.leave_at(i + 1),
-                                                                 np.isfinite(self.nodes[i]),
-                                                                 defer_over=PREPARE_ROW_JOIN_WORK))
-        except ExactJoinsDeferred:
-            return False
-        return True
+        ``should_stop()`` says no; an end whose row's exact joins would pass PREPARE_ROW_JOIN_WORK
+        makes no more (a run's end with no pin, whose costs are all about equal, may cost far more
+        than one with). Whether all were made."""
+        n, done = len(self.nodes), True
+        steps = ((self.arrive, filler.relaxer, lambda: self.forward_to + 1, lambda i: self.forward(i - 1)),
+                 (self.leave, filler.reverse_relaxer(), lambda: self.backward_from - 1,
+                  lambda i: self.nodes[i + 1] + self.leave_at(i + 1)))
+        for rows, step, bar, cost in steps:
+            try:
+                while 0 <= bar() < n:
+                    if should_stop():
+                        return False
+                    i = bar()
+                    rows.append(step.relax(cost(i), np.isfinite(self.nodes[i]), defer_over=PREPARE_ROW_JOIN_WORK))
+            except ExactJoinsDeferred:
+                done = False
+        return done
 
     def _lower_chain(self, j: int, bars: range, end: int, step) -> np.ndarray:
         """Lower rows stepped from bar j's row (``step(row, p)`` gives bar p's) through ``bars`` into

@@ -346,19 +346,19 @@ def kept_rows(filler):
     return sum(len(rows) for store in (filler._forward, filler._backward) for rows in store.values())
 
 
-@pytest.mark.parametrize("limit, kept", [("PREPARE_WORK", 1), ("PREPARE_ROW_JOIN_WORK", 0)])
-def test_preparing_makes_exact_rows_only_within_its_work(monkeypatch, limit, kept):
+@pytest.mark.parametrize("limit, steps, kept", [("PREPARE_WORK", 1, 1), ("PREPARE_ROW_JOIN_WORK", 4, 0)])
+def test_preparing_makes_exact_rows_only_within_its_work(monkeypatch, limit, steps, kept):
     """With no work to spend on exact rows the preparation stops after the first (PREPARE_WORK:
-    it spent the work) or gives it up (PREPARE_ROW_JOIN_WORK: its exact joins would pass it);
-    the fill that follows is as exact."""
+    it spent the work), or each of the two runs' four ends gives up its first row
+    (PREPARE_ROW_JOIN_WORK: its exact joins would pass it); the fill that follows is as exact."""
     import core.fill as fill
     lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
     f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
     f.solve({6: 40})
     monkeypatch.setattr(fill, limit, 0.0)
-    steps, rows = layer_steps(f), kept_rows(f)
+    before, rows = layer_steps(f), kept_rows(f)
     assert not f.prepare({6: 40})
-    assert layer_steps(f) == steps + 1 and kept_rows(f) == rows + kept
+    assert layer_steps(f) == before + steps and kept_rows(f) == rows + kept
     assert f.solve({6: 41}).total_cost == pytest.approx(
         Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0,
                bounded=False).solve({6: 41}).total_cost, rel=1e-6)
