@@ -159,6 +159,7 @@ class Filler:
         self.relaxer = LayerRelaxer(self.graph, self.beta)
         self._reverse: LayerRelaxer | None = None  # over the reversed graph, for the repetition search
         self._source: np.ndarray | None = None
+        self._walked: dict = {}  # steps back along the rows, for one solve (``predecessor``)
         self._pin_edges: dict[tuple[str, int], np.ndarray] = {}
         empty = np.flatnonzero(self.fits.sum(axis=1) < 2)
         if len(empty):
@@ -262,6 +263,12 @@ class Filler:
         is mended where it breaks the rule, one bar at a time (``_mend``); the
         benchmark measures the gap to brute force.
         """
+        try:
+            return self._solve(pins)
+        finally:
+            self._walked.clear()  # it holds the rows it read
+
+    def _solve(self, pins: dict[int, int] | None) -> Fill:
         pins = dict(pins or {})
         K = self.n_bars
         for q, m in pins.items():
@@ -535,6 +542,20 @@ class Filler:
         if counted:
             done = step.exact_work - exact
             self._tally = (self._tally[0] + 1, self._tally[1] + done, self._tally[2] + step.work - work - done)
+
+    def predecessor(self, step: LayerRelaxer, row: np.ndarray, node: np.ndarray, b: int, best: float) -> int:
+        """``step.predecessor``, remembered by the row and node arrays it reads until the solve ends:
+        tables that share a run's rows (a repetition search's branches with the same bans on one
+        side of a bar) walk the same paths back, most of a search's walks (841 steps back, 128
+        different, in one real-capture re-fill). A row's exact entry is the least over the
+        same joins in every tables it is in, so its predecessor is too."""
+        key = (id(step), id(row), id(node), b)
+        known = self._walked.get(key)
+        if known is not None and known[0] is row and known[1] is node:  # ids are reused once arrays go
+            return known[2]
+        a = step.predecessor(row, node, b, best)
+        self._walked[key] = (row, node, a)
+        return a
 
     def reverse_relaxer(self) -> LayerRelaxer:
         """The layer step over the reversed graph (the backward passes of the repetition search)."""
@@ -958,12 +979,12 @@ class RunTables:
         path = np.empty(n, int)
         path[i] = segment
         for j in range(i, 0, -1):
-            path[j - 1] = filler.relaxer.predecessor(self.arrive[j - 1], self.nodes[j - 1], path[j],
-                                                     self.arrive[j][path[j]])
+            path[j - 1] = filler.predecessor(filler.relaxer, self.arrive[j - 1], self.nodes[j - 1], path[j],
+                                             self.arrive[j][path[j]])
         reverse = filler.reverse_relaxer()
         for j in range(i, n - 1):
-            path[j + 1] = reverse.predecessor(self.leave_at(j + 1), self.nodes[j + 1], path[j],
-                                              self.leave_at(j)[path[j]])
+            path[j + 1] = filler.predecessor(reverse, self.leave_at(j + 1), self.nodes[j + 1], path[j],
+                                             self.leave_at(j)[path[j]])
         return path
 
     def best_avoiding(self, filler: "Filler", bar: int, segment: int) -> np.ndarray | None:

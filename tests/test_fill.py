@@ -659,6 +659,28 @@ def test_branches_with_the_same_bans_in_a_run_share_its_tables_across_solves(mon
     assert list(again.segments) == list(plan.segments)
 
 
+def test_a_search_steps_back_once_per_row_and_segment_and_finds_the_same_plan(monkeypatch):
+    """Branches that share a run's rows walk the same paths back: each step back along a row is
+    taken once in a solve (the steps of a twin filler that takes every one repeat some), and the
+    plan is the twin's."""
+    import core.fill
+    from core.transitions import LayerRelaxer
+    monkeypatch.setattr(core.fill, "REPEAT_SEARCH_WORK", 1e12)
+    steps, predecessor = [], LayerRelaxer.predecessor
+    monkeypatch.setattr(LayerRelaxer, "predecessor",
+                        lambda self, row, node, b, best: steps.append((id(self), id(row), id(node), b))
+                        or predecessor(self, row, node, b, best))
+    remembering, twin = branching_filler(0, K=30), branching_filler(0, K=30)
+    monkeypatch.setattr(twin, "predecessor", lambda step, row, node, b, best: step.predecessor(row, node, b, best))
+    plans, taken = [], []
+    for f in (twin, remembering):
+        steps.clear()
+        plans.append(f.solve({3: 5}))
+        taken.append(list(steps))
+    assert len(taken[1]) == len(set(taken[1])) and len(taken[0]) > len(taken[1])
+    assert list(plans[0].segments) == list(plans[1].segments) and plans[1].mended == 0
+
+
 def test_the_tables_kept_under_bans_stay_within_the_kept_rows_budget(monkeypatch):
     """After a solve the filler keeps the search's tables under bans only up to KEPT_ROWS_BYTES
     of rows (the most recent), and every run's tables as solved."""
