@@ -254,6 +254,16 @@ def test_the_sparse_fill_finds_the_dense_programmes_cost_on_a_real_library(demo_
     assert plan.total_cost == pytest.approx(cost, rel=1e-5)
 
 
+@pytest.mark.parametrize("structured", [True, False])
+def test_a_segments_joins_out_and_in_are_the_dense_matrixs_row_and_column(structured):
+    f = random_library(300, seed=2, structured=structured).features
+    C = connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)
+    g = build_graph(f, k=8, deep=20, workers=2)
+    for m in (0, 17, 299):
+        np.testing.assert_allclose(g.row(m), C[m], rtol=1e-6)
+        np.testing.assert_allclose(g.column(m), C[:, m], rtol=1e-6)
+
+
 def test_a_graph_from_a_matrix_lists_its_cheapest_joins():
     C = np.array([[0, 3, 1, 2], [5, 0, 4, 6], [1, 1, 0, 9], [2, 8, 7, 0]], np.float32)
     g = graph_from_matrix(C, k=2, deep=2)
