@@ -56,6 +56,10 @@ REPEAT_SEARCH_WORK = 4e7
 # a bounded run's threshold: a feasible path's cost and this share of it, so that the repetition
 # search's branches (second-best paths) are mostly found exact under it too
 BOUND_MARGIN = 1e-4
+# the margin where the optimum is known from exact rows of the run's other end (a run beside a
+# moved pin, after the idle preparation): the rows are bounded by exact costs of the rest, so a
+# wider margin admits few more segments, and spares the search most of its widening
+KNOWN_BOUND_MARGIN = 1e-3
 # the exact rows the idle preparation may make (``Filler.prepare``), in the units of
 # ``LayerRelaxer.work``: about 3 s on this machine in all, enough for every run of a 90-bar song
 # over a real-capture library of 2,250 segments; and no row whose exact joins cost more than
@@ -944,7 +948,8 @@ class RunTables:
             ranked = ranked_path_cost(here, rows[i], [self.nodes[p] for p in walk],
                                       [rows[p] for p in walk[:-1]] + [exact], walker)[0]
             cost = min(float(np.min(here + high)), ranked)
-        self.threshold = cost + BOUND_MARGIN * abs(cost) if np.isfinite(cost) else np.inf
+        margin = KNOWN_BOUND_MARGIN if not bars else BOUND_MARGIN
+        self.threshold = cost + margin * abs(cost) if np.isfinite(cost) else np.inf
 
     def through(self, bar: int) -> np.ndarray:
         """[M] least cost of the whole run with each segment at ``bar`` (extended through it)."""

@@ -364,6 +364,23 @@ def test_preparing_makes_exact_rows_only_within_its_work(monkeypatch, limit, ste
                bounded=False).solve({6: 41}).total_cost, rel=1e-6)
 
 
+def test_tables_bounded_where_the_other_ends_exact_rows_reach_take_the_known_optimums_margin():
+    """A ban inside a prepared run: the rows after it are bounded, and the exact rows from the
+    run's other end reach the ban, so the optimum under it is known: the threshold is that
+    optimum (an exact filler's) plus KNOWN_BOUND_MARGIN of it, and the optimum is found under it."""
+    from core.fill import KNOWN_BOUND_MARGIN
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    f.solve({6: 40})
+    assert f.prepare({6: 40})
+    tables = f._new_tables(7, 20, 40, None, {}).with_bans([(12, 3)])
+    tables.extended(f, 19, 19)
+    exact = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=False)
+    optimum = exact._solve_run(7, 20, 40, None, {12: {3}})[1]
+    assert tables.bounded and tables.threshold == pytest.approx(optimum * (1 + KNOWN_BOUND_MARGIN), rel=1e-6)
+    assert float(tables.through(19).min()) == pytest.approx(optimum, rel=1e-6)
+
+
 def test_widened_tables_keep_the_rows_made_before_the_bounding():
     """Bounded tables under a wider threshold start from their exact rows (those kept from the
     run's ends), not from the run's first rows."""
@@ -443,7 +460,9 @@ def test_runs_are_bounded_where_exact_joins_would_take_most_of_the_work():
 
 def test_tables_bounded_where_exact_rows_from_both_ends_already_meet_stay_exact():
     """Exact rows forward through bar 6 and backward through bar 5, then bounded: the optimum
-    through bar 6 is known, so the threshold is that optimum and later bars keep it."""
+    through bar 6 is known, so the threshold is that optimum (plus KNOWN_BOUND_MARGIN of it) and
+    later bars keep it."""
+    from core.fill import KNOWN_BOUND_MARGIN
     from core.transitions import build_graph
     from resources.synthetic_library import random_library
     lib = random_library(200, seed=13)
@@ -455,7 +474,7 @@ def test_tables_bounded_where_exact_rows_from_both_ends_already_meet_stay_exact(
     tables = f._new_tables(0, 10, None, None, {}).extended(f, 5, 6)
     f.bounded = True
     tables.extended(f, 8, 8)
-    assert tables.bounded and tables.threshold == pytest.approx(best, rel=1e-3)
+    assert tables.bounded and tables.threshold == pytest.approx(best * (1 + KNOWN_BOUND_MARGIN), rel=1e-6)
     assert float(tables.through(8).min()) == pytest.approx(best, rel=1e-6)
 
 
