@@ -64,7 +64,7 @@ KNOWN_BOUND_MARGIN = 1e-3
 # ``LayerRelaxer.work``: about 3 s on this machine in all, enough for every run of a 90-bar song
 # over a real-capture library of 2,250 segments; and no row whose exact joins cost more than
 # about 0.1 s, so that a generate asked for meanwhile waits no longer (a row of a library of
-# 20,000 segments whose joins are all about as good takes seconds: it has none)
+# 20,000 segments whose joins are all about as good takes seconds: each end gives up its first)
 PREPARE_WORK = 1.2e9
 PREPARE_ROW_JOIN_WORK = 4e7
 BOUND_AFTER_STEPS = 1  # layer steps measured before the filler decides whether bounding pays

@@ -480,12 +480,6 @@ class ListedJoins:
         above = np.where(split < len(low), high[np.minimum(split, len(low) - 1)], np.inf)
         return np.minimum(below, above)
 
-    def joins_into(self, cost: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """B's listed in-edges as A, B and cost[A] + w(A, b)."""
-        edges = slice(self.starts[b], self.starts[b + 1])
-        src = self.src[edges]
-        return src, np.full(len(src), b), cost[src] + self.weight[edges]
-
     def reaching(self, row: np.ndarray, node: np.ndarray, b: int, best: float) -> int | None:
         """A listed A with cost[A] + w(A, b) <= ``best``, or None; cost = row + node, read only
         at the A listed."""
@@ -570,6 +564,7 @@ class DeepJoins(ListedJoins):
         return low, self.own_src.size + WORK_PER_PUSHED_JOIN * extra.size, other
 
     def joins_into(self, cost: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """b's listed in-edges (its own list and the extras into it) as A, B and cost[A] + w(A, b)."""
         edges = slice(self.extra_starts[b], self.extra_starts[b + 1])
         src = np.concatenate([self.own_src[b], self.extra_src[edges]])
         return src, np.full(len(src), b), cost[src] + np.concatenate([self.own_weight[b], self.extra_weight[edges]])
