@@ -794,7 +794,8 @@ class RunTables:
         if not self.bounded:  # no feasible path to bound with: exact for good
             return step.relax(cost, needed)
         rest = self._lower_leave(filler, i) if direction > 0 else self._lower_arrive(filler, i)
-        return step.relax(cost, needed, within=self.threshold - self.nodes[i] - rest)
+        # within is -inf wherever the node is inf: ``needed`` would say nothing more
+        return step.relax(cost, within=self.threshold - self.nodes[i] - rest)
 
     def _next_step_defers(self, filler: "Filler", step: LayerRelaxer, cost: np.ndarray, after: int) -> bool:
         """Whether the step into bar ``after``, measured, defers its exact joins from ``cost``, the row

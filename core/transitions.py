@@ -464,11 +464,13 @@ class ListedJoins:
         """The number of listed in-edges of each of ``targets``."""
         return self.starts[targets + 1] - self.starts[targets]
 
-    def bound(self, cost: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
+    def bound(self, cost: np.ndarray, targets: np.ndarray | None = None,
+              sources: np.ndarray | None = None) -> np.ndarray:
         """A lower bound on cost[A] + w(A, B) over the joins into B that are not listed:
-        min_A cost[A] + max(floor_in(B), floor_out(A))."""
+        min_A cost[A] + max(floor_in(B), floor_out(A)), for every B or for ``targets`` (``sources``:
+        the A with finite cost, when known)."""
         if targets is not None:
-            sources = np.flatnonzero(cost < np.inf)
+            sources = np.flatnonzero(cost < np.inf) if sources is None else sources
             if len(sources) * len(targets) <= len(cost):  # a bounded run's row: directly, not sorted
                 floors = np.maximum(self.floor_out[sources, None], self.floor_in[None, targets])
                 return np.min(cost[sources, None] + floors, axis=0, initial=np.inf)
@@ -650,6 +652,8 @@ class LayerRelaxer:
                 # the targets the sources' lists leave open: the first-list joins into them that a
                 # source lists are in the row already, so only their own first lists are read
                 best, targets = self._pushed(cost, sources, needed, within)
+                if not len(targets):  # nine in ten bounded steps of a real-capture search
+                    return best
                 k = self.graph.k
                 best[targets] = np.minimum(best[targets], self.second.own_minimum(cost, targets, slice(k)))
                 self.work += k * len(targets)
@@ -664,7 +668,7 @@ class LayerRelaxer:
             if first.complete:
                 best[targets[best[targets] > within[targets]]] = np.inf
                 return best
-            open_ = self._within(best, first.bound(cost, targets), targets, within)
+            open_ = self._within(best, first.bound(cost, targets, sources), targets, within)
         if not len(open_):
             return best
         self.deep += len(open_)
@@ -673,7 +677,7 @@ class LayerRelaxer:
         best[open_] = np.minimum(best[open_], self.second.minimum(cost, open_, k))
         if self.second.complete:
             return best
-        bound = self.second.bound(cost, open_)
+        bound = self.second.bound(cost, open_, None if within is None else sources)
         open_ = open_[best[open_] > bound] if within is None else self._within(best, bound, open_, within)
         if len(open_):
             self.fallbacks += len(open_)
@@ -705,11 +709,20 @@ class LayerRelaxer:
         """
         g = self.graph
         weight = self.second.succ_weight[sources]  # [S, deep]
+        succ = g.succ[sources].ravel()
         best = np.full(len(cost), np.inf, np.float32)
-        np.minimum.at(best, g.succ[sources].ravel(), (cost[sources, None] + weight).ravel())
+        np.minimum.at(best, succ, (cost[sources, None] + weight).ravel())
         self.work += WORK_PER_BOUNDED_STEP + WORK_PER_PUSHED_JOIN * weight.size
         reach = cost[sources] + weight[:, -1]  # no join A leaves out is cheaper
         floor = float(reach.min()) if len(reach) and not g.complete else np.inf
+        if floor > within.max():
+            # every B not reached at most c* passes within (nine in ten bounded steps of a
+            # real-capture search): only the listed joins' targets are read
+            out = best[succ] > within[succ]
+            if needed is not None:
+                out |= ~needed[succ]
+            best[succ[out]] = np.inf
+            return best, succ[:0]
         keep = np.minimum(best, floor) <= within
         if needed is not None:
             keep &= needed

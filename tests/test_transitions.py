@@ -155,6 +155,27 @@ def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above(sourc
     assert relaxer.exact_pairs > 0  # the short lists leave joins to compute: the exact fall-back ran
 
 
+
+def test_a_step_whose_limits_are_all_under_the_sources_unlisted_joins_reads_only_their_lists():
+    """No join a source leaves out of its list is cheaper than its deepest listed one: when every
+    limit is under the least of those (most steps of a bounded repetition search), the row is the
+    listed joins' least at or under its limit and inf elsewhere, with no later stage."""
+    f = random_library(250, seed=3).features
+    graph = build_graph(f, k=3, deep=6)
+    relaxer = LayerRelaxer(graph, beta=0.5)
+    rng = np.random.default_rng(6)
+    cost = np.full(250, np.inf, np.float32)
+    sources = rng.permutation(250)[:8]
+    cost[sources] = rng.random(8)
+    unlisted_floor = np.min(cost[sources] + (0.5 * graph.succ_cost[sources, -1]).astype(np.float32))
+    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
+    within = np.minimum(exact + rng.normal(0, 0.02, 250), np.nextafter(unlisted_floor, -np.inf)).astype(np.float32)
+    best = relaxer.relax(cost, within=within)
+    finite = np.isfinite(best)
+    np.testing.assert_allclose(best[finite], exact[finite], rtol=1e-6)
+    np.testing.assert_array_equal(finite, exact <= within)
+    assert finite.sum() >= 5 and relaxer.deep == 0 and relaxer.exact_pairs == 0
+
 def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
     from core.transitions import ExactJoinsDeferred
     rng = np.random.default_rng(5)
