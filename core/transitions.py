@@ -708,13 +708,14 @@ class LayerRelaxer:
         and the B left open (the later stages read their own lists).
         """
         g = self.graph
-        weight = self.second.succ_weight[sources]  # [S, deep]
+        value = self.second.succ_weight[sources]  # [S, deep], a copy
+        value += cost[sources, None]
         succ = g.succ[sources].ravel()
         best = np.full(len(cost), np.inf, np.float32)
-        np.minimum.at(best, succ, (cost[sources, None] + weight).ravel())
-        self.work += WORK_PER_BOUNDED_STEP + WORK_PER_PUSHED_JOIN * weight.size
-        reach = cost[sources] + weight[:, -1]  # no join A leaves out is cheaper
-        floor = float(reach.min()) if len(reach) and not g.complete else np.inf
+        np.minimum.at(best, succ, value.ravel())
+        self.work += WORK_PER_BOUNDED_STEP + WORK_PER_PUSHED_JOIN * value.size
+        # no join A leaves out is cheaper than its deepest listed one
+        floor = float(value[:, -1].min()) if len(sources) and not g.complete else np.inf
         if floor > within.max():
             # every B not reached at most c* passes within (nine in ten bounded steps of a
             # real-capture search): only the listed joins' targets are read
