@@ -51,10 +51,6 @@ GROUPED_VERSION = 2
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 PAIRS_PER_BLOCK = 2048  # exact joins computed at a time
-# a bounded step from few sources computes their joins into the targets its lists leave open
-# exactly when there are at most this many (a few hundred microseconds less than reading the
-# targets' own lists, then their deep lists and bound)
-FEW_EXACT_JOINS = 256
 PAIR_CHUNK = 1 << 22  # candidate joins tested at a time by the last stage of a layer step
 # the work of a layer step, counted in listed joins read by its first stage (about 2.5 ns each on
 # this machine): a step's fixed cost, a join read by the second stage, an exact join of the third
@@ -658,8 +654,6 @@ class LayerRelaxer:
                 best, targets = self._pushed(cost, sources, needed, within)
                 if not len(targets):  # nine in ten bounded steps of a real-capture search
                     return best
-                if len(sources) * len(targets) <= FEW_EXACT_JOINS:
-                    return self._exactly(cost, best, sources, targets, within)
                 k = self.graph.k
                 best[targets] = np.minimum(best[targets], self.second.own_minimum(cost, targets, slice(k)))
                 self.work += k * len(targets)
@@ -735,23 +729,6 @@ class LayerRelaxer:
             keep &= needed
         best[~keep] = np.inf
         return best, np.flatnonzero(keep & (best > floor))
-
-    def _exactly(self, cost: np.ndarray, best: np.ndarray, sources: np.ndarray, targets: np.ndarray,
-                 within: np.ndarray) -> np.ndarray:
-        """``best`` with every join from ``sources`` (cost's only finite entries) into ``targets``
-        computed exactly, and the targets then above ``within`` inf: the rest of a bounded step
-        from few sources to few targets, which costs less so than reading the targets' lists."""
-        a, b = np.repeat(sources, len(targets)), np.tile(targets, len(sources))
-        w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
-        w[a == b] = np.inf
-        np.minimum.at(best, b, cost[a] + w)
-        best[targets[best[targets] > within[targets]]] = np.inf
-        self.fallbacks += len(targets)
-        self.fallback_layers += 1
-        self.exact_pairs += len(a)
-        self.work += WORK_PER_PAIR * len(a)
-        self.exact_work += WORK_PER_PAIR * len(a)
-        return best
 
     @staticmethod
     def _within(best: np.ndarray, bound: np.ndarray, targets: np.ndarray, within: np.ndarray) -> np.ndarray:

@@ -176,28 +176,6 @@ def test_a_step_whose_limits_are_all_under_the_sources_unlisted_joins_reads_only
     np.testing.assert_array_equal(finite, exact <= within)
     assert finite.sum() >= 5 and relaxer.deep == 0 and relaxer.exact_pairs == 0
 
-
-def test_a_step_from_few_sources_to_few_open_targets_computes_their_joins_exactly():
-    """Limits that let a few targets through beyond what the sources' lists prove: those
-    targets' joins from the few sources are computed exactly instead of read from their lists."""
-    f = random_library(250, seed=3).features
-    graph = build_graph(f, k=3, deep=6)
-    relaxer = LayerRelaxer(graph, beta=0.5)
-    rng = np.random.default_rng(7)
-    cost = np.full(250, np.inf, np.float32)
-    sources = rng.permutation(250)[:3]
-    cost[sources] = rng.random(3)
-    unlisted_floor = np.min(cost[sources] + (0.5 * graph.succ_cost[sources, -1]).astype(np.float32))
-    exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
-    within = np.minimum(exact - 0.05, np.nextafter(unlisted_floor, -np.inf)).astype(np.float32)
-    let_through = rng.permutation(250)[:10]
-    within[let_through] = exact[let_through] + 0.05
-    best = relaxer.relax(cost, within=within)
-    finite = np.isfinite(best)
-    np.testing.assert_allclose(best[finite], exact[finite], rtol=1e-6)
-    np.testing.assert_array_equal(np.flatnonzero(finite), np.sort(let_through))
-    assert relaxer.exact_pairs > 0 and relaxer.deep == 0
-
 def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
     from core.transitions import ExactJoinsDeferred
     rng = np.random.default_rng(5)
