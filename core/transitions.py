@@ -61,7 +61,9 @@ WORK_PER_BOUNDED_STEP = 100_000
 # a successor-list join a step from a row of few finite entries reads forward (``LayerRelaxer._pushed``:
 # scattered into the row, so dearer than a join read in order); its fixed cost is a bounded step's
 WORK_PER_PUSHED_JOIN = 3
-PARALLEL_JOINS = 1 << 18  # a layer stage reading more listed joins than this reads them on every core
+# a layer stage reading more listed joins than this reads them on every core (smaller gathers ran
+# slower split over two threads: they are bound by the memory both cores share)
+PARALLEL_JOINS = 1 << 21
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
 _step_pool: ThreadPoolExecutor | None = None
