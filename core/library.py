@@ -14,7 +14,9 @@ from __future__ import annotations
 import json
 import logging
 import os
+import threading
 import zipfile
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
@@ -48,6 +50,9 @@ LIBRARY_VERSION = b"library-4"
 # files; below this, starting worker processes (about 4 s each for their imports and librosa's
 # just-in-time compilation) costs more than it saves: the 8-file demo takes 6.6 s in one process, 7.1 s in two
 PARALLEL_FROM = 16
+# squared shape distances kept per segment (``Library.least_shape_distance``): a bar's feedback
+# rounds ask again for every segment shown in its earlier rounds (about 400 rows at 20,000 segments)
+SHAPE_ROWS_BYTES = 64 << 20
 Progress = Callable[[float, str], None]
 log = logging.getLogger("choreo")
 
@@ -150,6 +155,8 @@ class Library:
     def __post_init__(self) -> None:
         self._by_id = {s.id: i for i, s in enumerate(self.segments)}
         self._shape_sq = (self.features.shape ** 2).sum(1)  # once: a feedback round asks Sim many times
+        self._shape_rows: OrderedDict[int, np.ndarray] = OrderedDict()  # segment -> its distances to all
+        self._shape_rows_lock = threading.Lock()  # searches may run on a worker thread
 
     def __len__(self) -> int:
         return len(self.segments)
@@ -219,6 +226,25 @@ class Library:
         shape, sq = self.features.shape, self._shape_sq
         b, b_sq = (shape, sq) if cols is None else (shape[cols], sq[cols])
         return sq[rows][:, None] + b_sq[None, :] - 2 * shape[rows] @ b.T
+
+    def least_shape_distance(self, rows) -> np.ndarray:
+        """min over segments a in ``rows`` (not empty) of |shape_a - shape_b|^2, [M] for every b.
+        Each row's distances are kept (least recently used dropped past SHAPE_ROWS_BYTES), so
+        a later call computes only the rows it has not seen."""
+        rows = np.unique(np.asarray(rows, int)).tolist()
+        with self._shape_rows_lock:
+            kept = self._shape_rows
+            missing = [r for r in rows if r not in kept]
+            if missing:
+                for r, d in zip(missing, self.shape_distance(np.array(missing))):
+                    kept[r] = d.copy()  # a row of its own, so dropping it frees it
+            least = None
+            for r in rows:
+                kept.move_to_end(r)
+                least = kept[r].copy() if least is None else np.minimum(least, kept[r], out=least)
+            while len(kept) > max(len(rows), SHAPE_ROWS_BYTES // (8 * max(len(self), 1))):
+                kept.popitem(last=False)
+        return least
 
     def similarity_of(self, d2: np.ndarray) -> np.ndarray:
         """Sim of squared shape distances ``d2`` (any shape): decreasing in them."""

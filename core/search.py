@@ -67,13 +67,11 @@ def search_round(lib: Library, rel: np.ndarray, shown: list[int], liked: list[in
     t = tau(round_index)
     open_ = np.ones(M, bool) if allowed is None else allowed.copy()
     open_[list(shown)] = False
-    # one pass over the library for the shown and the liked segments (likes are usually shown
-    # too); Sim falls as the distance grows, so the least D and the most Sim over a set are those
-    # of its least distance: one exp per segment, not one per segment and row
-    rows = np.unique(np.asarray(list(shown) + list(liked), int))
-    d2 = lib.shape_distance(rows) if len(rows) else np.zeros((0, M))
-    min_d = 1.0 - lib.similarity_of(d2[np.searchsorted(rows, shown)].min(axis=0)) if shown else np.ones(M)
-    like_sim = lib.similarity_of(d2[np.searchsorted(rows, liked)].min(axis=0)) if liked else np.zeros(M)
+    # Sim falls as the distance grows, so the least D and the most Sim over a set are those of its
+    # least distance: one exp per segment, not one per segment and row. The library keeps each
+    # shown segment's distances, so a round computes only those of the segments new since the last
+    min_d = 1.0 - lib.similarity_of(lib.least_shape_distance(shown)) if shown else np.ones(M)
+    like_sim = lib.similarity_of(lib.least_shape_distance(liked)) if liked else np.zeros(M)
     # A pick only lowers the others' min D, so each segment's score before the round's picks
     # bounds its score after them: a pick is found by scoring blocks of segments exactly, in
     # order of that bound, until no later block can win (a lazy greedy; the same picks, ties

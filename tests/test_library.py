@@ -245,3 +245,24 @@ def test_a_library_file_from_before_the_foot_skating_was_kept_loads_and_measures
     old = load_library(path)
     assert old.foot_skating is None
     assert library_foot_skating(old) == pytest.approx(demo_library.foot_skating)
+
+
+def test_the_least_shape_distance_is_the_least_over_its_rows_and_computes_each_row_once(monkeypatch):
+    """min over rows a of |shape_a - shape_b|^2 for every b, as evaluated directly; a later call
+    computes only the rows it has not seen, and the rows kept stay within their memory cap."""
+    import core.library
+    from resources.synthetic_library import random_library
+    lib = random_library(300, seed=2)
+    shape = lib.features.shape
+    direct = lambda rows: np.min([((shape - shape[a]) ** 2).sum(axis=1) for a in rows], axis=0)
+    computed = []
+    plain = lib.shape_distance
+    monkeypatch.setattr(lib, "shape_distance", lambda rows, cols=None: computed.extend(rows) or plain(rows, cols))
+    np.testing.assert_allclose(lib.least_shape_distance([7, 3, 40]), direct([7, 3, 40]), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(lib.least_shape_distance([40, 5, 3, 5]), direct([40, 5, 3]), rtol=1e-9, atol=1e-9)
+    assert sorted(computed) == [3, 5, 7, 40]
+    monkeypatch.setattr(core.library, "SHAPE_ROWS_BYTES", 8 * len(lib) * 3)  # three rows
+    np.testing.assert_allclose(lib.least_shape_distance([1, 2, 8, 9]), direct([1, 2, 8, 9]), rtol=1e-9, atol=1e-9)
+    assert len(lib._shape_rows) == 4  # a call's own rows stay until it is done
+    np.testing.assert_allclose(lib.least_shape_distance([11]), direct([11]), rtol=1e-9, atol=1e-9)
+    assert len(lib._shape_rows) == 3
