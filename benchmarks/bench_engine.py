@@ -93,6 +93,29 @@ def repetition_gap(cases: int) -> dict:
 
 
 
+def feedback_round(lib: Library, bars: int = 5) -> dict:
+    """Median seconds of a bar's third feedback round as the studio makes it (the candidates of
+    rounds 0 and 1 shown, the first of each liked), over ``bars`` bars: with the distances of the
+    segments shown in round 0 kept from round 1, and with nothing kept."""
+    bar_rms = np.random.default_rng(0).random(90)
+    in_session, nothing_kept = [], []
+    for bar in range(bars):
+        rel = relevance(bar_rms, bar, lib)
+        shown, liked = [], []
+        for k in range(2):
+            candidates = search_round(lib, rel, shown, liked, k).candidates
+            shown, liked = shown + candidates, liked + candidates[:1]
+        t0 = time.perf_counter()
+        search_round(lib, rel, shown, liked, 2)
+        in_session.append(time.perf_counter() - t0)
+        lib._shape_rows.clear()
+        t0 = time.perf_counter()
+        search_round(lib, rel, shown, liked, 2)
+        nothing_kept.append(time.perf_counter() - t0)
+    return {"in_session": round(float(np.median(in_session)), 5),
+            "nothing_kept": round(float(np.median(nothing_kept)), 5)}
+
+
 def real_motion_library() -> Library | None:
     """The shared Perfume dances (real capture) cut at 24 tempi from 96 to 142 bpm, mirrored, as one
     library: about 2,250 segments of real poses (None without ../shared/data/bvh)."""
@@ -182,9 +205,7 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     for M in sizes:
         lib = random_library(M)
         out["fill"] += fill_figures(lib, (90, 180) if M <= 2000 else (90,), "synthetic")
-        rel = relevance(np.random.default_rng(0).random(90), 5, lib)
-        t_search, _ = timed(lambda: search_round(lib, rel, list(range(12)), [3, 7], 2))
-        out["feedback_round_s"][M] = round(t_search, 5)
+        out["feedback_round_s"][M] = feedback_round(lib)
     real = real_motion_library()
     if real is not None:
         out["fill"] += fill_figures(real, (90,), "real motion (Perfume, 24 cuts, mirrored)")
