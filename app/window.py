@@ -467,6 +467,10 @@ class MainWindow(QMainWindow):
         self.candidates_of[self.selected_bar] = ids
         self.last_search = result
         self.show_candidates(self.selected_bar, ids, result.round, result.diversity)
+        # the bar's next round asks for these candidates' shape distances: made while the user
+        # looks at them (the library keeps them), so that round computes none
+        lib = self.project.library
+        self.run(lambda progress: lib.least_shape_distance(result.candidates), lambda *_: None, self.error)
 
     def show_candidates(self, q: int, ids: list[str], round_index: int | None = None,
                         diversity: float | None = None) -> None:

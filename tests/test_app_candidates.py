@@ -69,3 +69,11 @@ def test_each_preview_frames_its_dancer(window, qtbot):
         # the dancer's whole clip fits, and fills the frame at least one way (it was a small figure)
         assert max((rows[-1] - rows[0]) / h, (cols[-1] - cols[0]) / wd) > 0.6, cell.segment_id
         assert rows[0] > 0 and rows[-1] < h - 1
+
+
+def test_while_a_round_is_looked_at_its_candidates_distances_are_made_for_the_next(window, qtbot):
+    w = window
+    click_bar(qtbot, w, 6)
+    lib = w.project.library
+    shown = [lib.index(c.segment_id) for c in w.grid.cells]
+    qtbot.waitUntil(lambda: all(m in lib._shape_rows for m in shown), timeout=5000)
