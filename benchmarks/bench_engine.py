@@ -95,24 +95,25 @@ def repetition_gap(cases: int) -> dict:
 
 def feedback_round(lib: Library, bars: int = 5) -> dict:
     """Median seconds of a bar's third feedback round as the studio makes it (the candidates of
-    rounds 0 and 1 shown, the first of each liked), over ``bars`` bars: with the distances of the
-    segments shown in round 0 kept from round 1, and with nothing kept."""
+    rounds 0 and 1 shown, the first of each liked), over ``bars`` bars: after the studio's idle
+    work (the distances of round 1's candidates made while they are looked at), with only
+    round 0's kept from round 1, and with nothing kept."""
     bar_rms = np.random.default_rng(0).random(90)
-    in_session, nothing_kept = [], []
+    prepared, in_session, nothing_kept = [], [], []
     for bar in range(bars):
         rel = relevance(bar_rms, bar, lib)
         shown, liked = [], []
         for k in range(2):
             candidates = search_round(lib, rel, shown, liked, k).candidates
             shown, liked = shown + candidates, liked + candidates[:1]
-        t0 = time.perf_counter()
-        search_round(lib, rel, shown, liked, 2)
-        in_session.append(time.perf_counter() - t0)
-        lib._shape_rows.clear()
-        t0 = time.perf_counter()
-        search_round(lib, rel, shown, liked, 2)
-        nothing_kept.append(time.perf_counter() - t0)
-    return {"in_session": round(float(np.median(in_session)), 5),
+        for times, forget in ((prepared, ()), (in_session, candidates), (nothing_kept, shown)):
+            lib.least_shape_distance(candidates)  # the idle work
+            for m in forget:
+                lib._shape_rows.pop(m, None)
+            t0 = time.perf_counter()
+            search_round(lib, rel, shown, liked, 2)
+            times.append(time.perf_counter() - t0)
+    return {"after_idle_work": round(float(np.median(prepared)), 5), "in_session": round(float(np.median(in_session)), 5),
             "nothing_kept": round(float(np.median(nothing_kept)), 5)}
 
 
