@@ -470,7 +470,8 @@ class MainWindow(QMainWindow):
         # the bar's next round asks for these candidates' shape distances: made while the user
         # looks at them (the library keeps them), so that round computes none
         lib = self.project.library
-        self.run(lambda progress: lib.least_shape_distance(result.candidates), lambda *_: None, self.error)
+        if result.candidates:
+            self.run(lambda progress: lib.least_shape_distance(result.candidates), lambda *_: None, self.error)
 
     def show_candidates(self, q: int, ids: list[str], round_index: int | None = None,
                         diversity: float | None = None) -> None:

@@ -155,7 +155,6 @@ def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above(sourc
     assert relaxer.exact_pairs > 0  # the short lists leave joins to compute: the exact fall-back ran
 
 
-
 def test_a_step_whose_limits_are_all_under_the_sources_unlisted_joins_reads_only_their_lists():
     """No join a source leaves out of its list is cheaper than its deepest listed one: when every
     limit is under the least of those (most steps of a bounded repetition search), the row is the
