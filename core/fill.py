@@ -779,7 +779,8 @@ class RunTables:
         forward, backward = filler.relaxer, filler.reverse_relaxer()
         step = forward if direction > 0 else backward
         cost = self.forward(i - 1) if direction > 0 else self.nodes[i + 1] + self.leave_at(i + 1)
-        needed = np.isfinite(self.nodes[i])
+        # only an exact step reads it: a bounded one's limits are -inf wherever the node is inf
+        needed = None if self.bounded else np.isfinite(self.nodes[i])
         if self.threshold is None and filler.bounds_pay():
             self._bound(filler, i - direction, direction)
         if self.threshold is None:
@@ -794,7 +795,6 @@ class RunTables:
         if not self.bounded:  # no feasible path to bound with: exact for good
             return step.relax(cost, needed)
         rest = self._lower_leave(filler, i) if direction > 0 else self._lower_arrive(filler, i)
-        # within is -inf wherever the node is inf: ``needed`` would say nothing more
         return step.relax(cost, within=self.threshold - self.nodes[i] - rest)
 
     def _next_step_defers(self, filler: "Filler", step: LayerRelaxer, cost: np.ndarray, after: int) -> bool:
