@@ -433,9 +433,9 @@ class ListedJoins:
         M = graph.n_segments
         self._read(graph, depth, beta)
         self.complete = depth >= M - 1
-        floor_in = (beta * graph.pred_cost[:, depth - 1]).astype(np.float32)
-        self.floor_out = (beta * graph.succ_cost[:, depth - 1]).astype(np.float32)
-        self.least_in = (beta * graph.pred_cost[:, 0]).astype(np.float32)  # no join into B is cheaper
+        floor_in = (beta * graph.pred_cost[:, depth - 1]).astype(np.float32, copy=False)
+        self.floor_out = (beta * graph.succ_cost[:, depth - 1]).astype(np.float32, copy=False)
+        self.least_in = (beta * graph.pred_cost[:, 0]).astype(np.float32, copy=False)  # no join into B is cheaper
         self.floor_in = np.full(M, np.inf, np.float32) if self.complete else floor_in
         self.by_floor_out = np.argsort(self.floor_out, kind="stable")
         self.floor_out_sorted = self.floor_out[self.by_floor_out]
@@ -447,7 +447,7 @@ class ListedJoins:
         src, starts, cost = graph.in_edges(depth)
         self.starts = starts
         self.src = src.astype(np.intp)  # numpy gathers with int32 indices at half the speed
-        self.weight = (beta * cost).astype(np.float32)
+        self.weight = (beta * cost).astype(np.float32, copy=False)
 
     @property
     def n_joins(self) -> int:
@@ -510,14 +510,14 @@ class DeepJoins(ListedJoins):
 
     def _read(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
         self.own_src = np.ascontiguousarray(graph.pred[:, :depth], np.intp)
-        self.own_weight = (beta * graph.pred_cost[:, :depth]).astype(np.float32)
+        self.own_weight = (beta * graph.pred_cost[:, :depth]).astype(np.float32, copy=False)
         src, self.extra_starts, cost = graph.in_edges(depth, own=False)
         self.extra_src = src.astype(np.intp)
-        self.extra_weight = (beta * cost).astype(np.float32)
+        self.extra_weight = (beta * cost).astype(np.float32, copy=False)
         self.with_extras = np.flatnonzero(np.diff(self.extra_starts))  # B that any A lists without B listing it
         # the successor lists, to read the extras forward from a few sources
         self.succ = graph.succ[:, :depth]
-        self.succ_weight = (beta * graph.succ_cost[:, :depth]).astype(np.float32)
+        self.succ_weight = (beta * graph.succ_cost[:, :depth]).astype(np.float32, copy=False)
         self.succ_extra = graph.succ_cost[:, :depth] >= graph.pred_cost[self.succ, depth - 1]  # as ``in_edges`` tests
 
     @property
