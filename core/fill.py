@@ -46,6 +46,7 @@ STRETCH_MIN, STRETCH_MAX = 0.5, 2.0
 DEFAULT_BETA = 0.5
 DEFAULT_STRETCH_WEIGHT = 0.2
 MEND_CANDIDATES = 64  # the cheapest segments a mended bar tries, in order, for one that breaks no rule
+MEND_SORTED = 16 * MEND_CANDIDATES  # of those by bound, sorted before the rest is (nearly always enough)
 RUN_CACHE = 64  # solved runs kept (least recently used dropped), so a long session stays bounded
 KEPT_ROWS_BYTES = 256 << 20  # dynamic-programme rows kept across solves (least recently used dropped)
 DEFAULT_REPEAT_WINDOW = 8  # no segment twice within this many bars
@@ -449,10 +450,12 @@ class Filler:
             low[seg] = np.inf  # a segment never follows itself
             bound += self.beta * low
         bound[banned] = np.inf
-        order = np.argsort(bound, kind="stable")
+        order = ascending_start(bound, MEND_SORTED)  # sorting all took a quarter of a mend at 19,000 segments
         known: list[tuple[float, int]] = []  # a heap of exact costs not yet yielded
         done = given = 0
         while given < MEND_CANDIDATES:
+            if len(order) < M and done + MEND_CANDIDATES > len(order):  # the start is the whole order's
+                order = np.argsort(bound, kind="stable")
             frontier = bound[order[done]] if done < M else np.inf
             if known and known[0][0] <= frontier:
                 cost, b = heapq.heappop(known)
@@ -1001,6 +1004,16 @@ class RunTables:
         through[segment] = np.inf
         b = int(np.argmin(through))
         return tables.path_through(filler, bar, b) if np.isfinite(through[b]) else None
+
+
+def ascending_start(values: np.ndarray, n: int) -> np.ndarray:
+    """The start of ``np.argsort(values, kind="stable")`` [>= min(n, M)]: every index whose value
+    is at most the n-th smallest, in that order, the rest left unsorted (a partition and a sort
+    of about n, not of M)."""
+    if n >= len(values):
+        return np.argsort(values, kind="stable")
+    head = np.flatnonzero(values <= np.partition(values, n - 1)[n - 1])
+    return head[np.argsort(values[head], kind="stable")]
 
 
 def ranked_path_cost(start: np.ndarray, ahead: np.ndarray, nodes: list[np.ndarray], lower: list[np.ndarray],

@@ -153,10 +153,12 @@ def test_a_run_through_a_bar_played_again_elsewhere_is_found_at_that_bar():
     assert not repeats_a_run_at(np.array([1, 2, 3, 2, 3]), 2, source, 3)  # 1-2-3 and 2-3 overlap, not twice
 
 
-@pytest.mark.parametrize("q", [0, 6, 11])
-def test_a_mended_bar_tries_the_segments_between_its_neighbours_cheapest_first(q):
+@pytest.mark.parametrize("q, sorted_first", [(0, 1024), (6, 1024), (11, 1024), (6, 70), (11, 1)])
+def test_a_mended_bar_tries_the_segments_between_its_neighbours_cheapest_first(q, sorted_first, monkeypatch):
     """Exact joins only in order of their bound (short lists, so the floors matter), yet the
-    same order and costs as every join computed."""
+    same order and costs as every join computed; also where the candidates pass the bounds
+    sorted first (``sorted_first`` of the 300)."""
+    monkeypatch.setattr("core.fill.MEND_SORTED", sorted_first)
     from core.connect import connect_cost_matrix
     from core.fill import MEND_CANDIDATES
     from core.transitions import build_graph
@@ -176,6 +178,20 @@ def test_a_mended_bar_tries_the_segments_between_its_neighbours_cheapest_first(q
     tried = list(f._cheapest_between(segments, q, banned))
     assert [b for b, _ in tried] == list(np.argsort(direct)[:MEND_CANDIDATES])
     np.testing.assert_allclose([c for _, c in tried], np.sort(direct)[:MEND_CANDIDATES], rtol=1e-5)
+
+
+@pytest.mark.parametrize("n", [1, 5, 40, 199, 200, 500])
+def test_the_start_of_an_order_is_the_stable_sorts_start(n):
+    """Ties (a value repeated across the cut) and infinities keep the stable sort's order."""
+    from core.fill import ascending_start
+    rng = np.random.default_rng(n)
+    values = rng.integers(0, 30, 200).astype(float)
+    values[rng.random(200) < 0.2] = np.inf
+    start = ascending_start(values, n)
+    full = np.argsort(values, kind="stable")
+    assert len(start) >= min(n, 200)
+    assert list(start) == list(full[:len(start)])
+    assert np.all(values[full[len(start):]] > values[start[-1]])
 
 
 def test_total_cost_is_the_sum_of_the_reported_terms(demo_library):
