@@ -11,6 +11,7 @@ prints its quality report. Printed: the seconds of the first run and of each lat
 the largest peak resident memory of any run. Then, in this process, the hardest fill for that
 library: K bars of equal length with random climax levels (every bar fitted by every segment,
 the music cost no help in telling near-duplicate moves apart), and a re-fill after one pin.
+Before and after, the machine's pace (``bench_engine.machine_pace_ms``).
 """
 from __future__ import annotations
 
@@ -61,7 +62,9 @@ def main() -> None:
     argv = sys.argv[1:]
     get = lambda flag, default: int(argv[argv.index(flag) + 1]) if flag in argv else default
     n_dances, bars, runs = get("--dances", 910), get("--bars", 90), get("--runs", 3)
+    from bench_engine import machine_pace_ms
     from bench_session import dance_library
+    pace = machine_pace_ms()
     t0 = time.perf_counter()
     lib = dance_library(n_dances)  # written once, imported on every core
     made = {"library_s": round(time.perf_counter() - t0, 1), "segments": len(lib)}
@@ -75,10 +78,10 @@ def main() -> None:
         seconds.append(round(time.perf_counter() - t0, 2))
         if done.returncode != 0:
             raise SystemExit(done.stderr)
-    print(json.dumps({**made, "song_bars": bars, "first_run_s": seconds[0], "cached_runs_s": seconds[1:],
+    print(json.dumps({"machine_pace_ms_before": pace, **made, "song_bars": bars, "first_run_s": seconds[0], "cached_runs_s": seconds[1:],
                       "peak_rss_mb_of_any_run": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
                       "last_output": done.stdout.strip().splitlines()[0],
-                      "hardest_fill": hardest_fill(folder, bars)}, indent=2))
+                      "hardest_fill": hardest_fill(folder, bars), "machine_pace_ms_after": machine_pace_ms()}, indent=2))
 
 
 if __name__ == "__main__":

@@ -10,7 +10,8 @@ needed the exact fall-back, one feedback round, and the peak resident memory so
 far (sizes run in increasing order, so each line's peak is its own). Also, when
 ``../shared/data/bvh`` is there, a library of real motion: the Perfume dances
 cut at 24 tempi (mirrored); and last, at 500 segments, scipy's Dijkstra on the
-explicit bar-layered graph for the same costs.
+explicit bar-layered graph for the same costs. Before and after, the machine's pace
+(``machine_pace_ms``: one fixed layer row), by which figures from different hours compare.
 """
 from __future__ import annotations
 
@@ -38,6 +39,23 @@ from resources.synthetic_library import random_library  # noqa: E402
 
 def peak_rss_mb() -> float:
     return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+
+
+def machine_pace_ms(repeat: int = 51) -> float:
+    """Milliseconds of one fixed layer row (the least over 256 random joins into each of 2,250
+    segments, a real-motion lower-bound row's size and memory pattern), median of ``repeat``.
+    This machine's speed drifts by up to 2x from hour to hour; a benchmark prints its pace
+    before and after, so that figures from different runs compare once divided by it."""
+    rng = np.random.default_rng(0)
+    src = rng.integers(0, 2250, (2250, 256)).astype(np.intp)
+    weight = rng.random((2250, 256), dtype=np.float32)
+    cost = rng.random(2250, dtype=np.float32)
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        np.min(np.take(cost, src) + weight, axis=1)
+        times.append(time.perf_counter() - t)
+    return round(1e3 * float(np.median(times)), 3)
 
 
 def timed(fn, repeat=3):
@@ -201,7 +219,8 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
 
 
 def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
-    out: dict = {"fill": [], "dijkstra_check": None, "feedback_round_s": {}}
+    out: dict = {"machine_pace_ms_before": machine_pace_ms(), "fill": [], "dijkstra_check": None,
+                 "feedback_round_s": {}}
     sizes = sizes or ((500, 2000) if quick else (500, 2000, 20000))
     for M in sizes:
         lib = random_library(M)
@@ -233,6 +252,7 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
         t0 = time.perf_counter()
         build_library(folder)
         out["demo_import_s"] = {"cold": round(first, 3), "warm": round(time.perf_counter() - t0, 3)}
+    out["machine_pace_ms_after"] = machine_pace_ms()
     return out
 
 
