@@ -261,16 +261,17 @@ def tag_mask(lib: Library, tags: dict[str, str]) -> np.ndarray:
     return keep[np.array([s.dance for s in lib.segments], int)]
 
 
-def _audio_of(bvh: Path) -> Path | None:
-    """The dance's own music: the file of its name with an audio extension, if any."""
-    return next((bvh.with_suffix(ext) for ext in AUDIO_EXTENSIONS + tuple(e.upper() for e in AUDIO_EXTENSIONS)
-                 if bvh.with_suffix(ext).is_file()), None)
+def _audio_of(bvh: Path, present: set[str]) -> Path | None:
+    """The dance's own music: the file of its name with an audio extension, if any (``present``:
+    the names of the files in its folder, listed once rather than a stat per name tried)."""
+    return next((bvh.parent / name for name in (bvh.stem + ext for ext in AUDIO_EXTENSIONS + tuple(
+        e.upper() for e in AUDIO_EXTENSIONS)) if name in present), None)
 
 
-def _sidecar(bvh: Path) -> tuple[Path | None, dict]:
-    audio = _audio_of(bvh)
+def _sidecar(bvh: Path, present: set[str]) -> tuple[Path | None, dict]:
+    audio = _audio_of(bvh, present)
     meta_path = bvh.with_suffix(".json")
-    if not meta_path.is_file():
+    if meta_path.name not in present:
         return audio, {}
     try:
         meta = json.loads(meta_path.read_bytes().decode("utf-8-sig"))
@@ -542,15 +543,15 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     folder = Path(folder)
     if not folder.is_dir():
         raise LibraryError(f"{folder}: not a folder")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".bvh")
+    present = {e.name for e in os.scandir(folder) if e.is_file()}
+    files = sorted(folder / name for name in present if Path(name).suffix.lower() == ".bvh")
     if not files:
         raise LibraryError(f"{folder}: holds no .bvh files")
     report = progress or (lambda f, m: None)
     key_parts = [LIBRARY_VERSION, json.dumps([bpm, mirror, beats_per_bar, resolve_tracker(), strict]).encode()]
     for f in files:
-        audio = _audio_of(f)
-        key_parts += [f.name.encode(), f] + ([audio] if audio else []) + \
-                     ([f.with_suffix(".json")] if f.with_suffix(".json").is_file() else [])
+        audio, meta = _audio_of(f, present), f.with_suffix(".json")
+        key_parts += [f.name.encode(), f] + ([audio] if audio else []) + ([meta] if meta.name in present else [])
     key = cache.content_key(*key_parts)
     cached = cache.cache_dir() / "libraries" / f"{key}.npz"
     if use_cache and cached.is_file():
@@ -573,7 +574,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     readable = []
     for f in files:
         try:
-            readable.append((f, *_sidecar(f)))
+            readable.append((f, *_sidecar(f, present)))
         except LibraryError as exc:
             skip(f, exc)
     reference = None

@@ -117,6 +117,21 @@ def test_a_folder_with_nothing_importable_lists_every_reason(tmp_path):
     assert "none of its .bvh files" in str(err.value) and "a.bvh" in str(err.value) and "b.bvh" in str(err.value)
 
 
+def test_a_dance_has_its_own_music_only_where_a_file_of_its_name_is_audio(tmp_path):
+    """Any case of the extension; a folder named like an audio file is no music."""
+    import shutil
+    from resources.demo import demo_library_folder
+    demo = demo_library_folder()
+    for name, music in (("a", "a.WAV"), ("b", None)):
+        shutil.copy(demo / "demo_00_92bpm.bvh", tmp_path / f"{name}.bvh")
+        shutil.copy(demo / "demo_00_92bpm.json", tmp_path / f"{name}.json")
+        if music:
+            shutil.copy(demo / "demo_00_92bpm.wav", tmp_path / music)
+    (tmp_path / "b.wav").mkdir()
+    lib = build_library(tmp_path, use_cache=False)
+    assert {d.name: d.has_music for d in lib.dances} == {"a": True, "b": False}
+
+
 def test_rebuilding_an_unchanged_folder_comes_from_the_cache(tmp_path, demo_library):
     write_bvh(tmp_path / "one.bvh", demo_library.dances[0].motion)
     first = build_library(tmp_path, bpm=100)
