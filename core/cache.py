@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,41 @@ def content_key(*parts: str | os.PathLike | bytes) -> str:
                     h.update(block)
         h.update(b"\0")
     return h.hexdigest()
+
+
+FRESH_SECONDS = 2.0  # a file changed this recently may change again within one tick of its clock
+
+
+def remembered_key(*parts: str | os.PathLike | bytes) -> str:
+    """``content_key(*parts)``, remembered in the cache under each file's size, modification and
+    change times and inode: while none of them changes, the files are not read again (hashing a
+    910-dance library's 400 MB took 0.4 s of every opening). A file changed within FRESH_SECONDS
+    is not remembered (file times tick coarsely, so a change within the same tick would keep them),
+    and the change time, which no program sets, moves with any rewrite or restored time."""
+    signature = hashlib.sha256()
+    newest = 0
+    for part in parts:
+        if isinstance(part, bytes):
+            signature.update(b"b%d:" % len(part) + part)
+        else:
+            st = os.stat(part)
+            newest = max(newest, st.st_mtime_ns, st.st_ctime_ns)
+            signature.update(f"f{os.fspath(part)}\0{st.st_size}\0{st.st_mtime_ns}\0{st.st_ctime_ns}\0"
+                             f"{st.st_ino}\0{st.st_dev}\0".encode())
+    memo = cache_dir() / "keys" / signature.hexdigest()
+    try:
+        key = memo.read_text(encoding="ascii")
+        if len(key) == 64 and all(c in "0123456789abcdef" for c in key):
+            return key
+    except (OSError, UnicodeDecodeError):
+        pass
+    key = content_key(*parts)
+    if time.time_ns() - newest > FRESH_SECONDS * 1e9:
+        try:
+            atomic_write_bytes(memo, key.encode())
+        except OSError:
+            pass  # a read-only cache only costs speed
+    return key
 
 
 def load_arrays(kind: str, key: str) -> dict[str, np.ndarray] | None:

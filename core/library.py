@@ -552,7 +552,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     for f in files:
         audio, meta = _audio_of(f, present), f.with_suffix(".json")
         key_parts += [f.name.encode(), f] + ([audio] if audio else []) + ([meta] if meta.name in present else [])
-    key = cache.content_key(*key_parts)
+    key = cache.remembered_key(*key_parts)
     cached = cache.cache_dir() / "libraries" / f"{key}.npz"
     if use_cache and cached.is_file():
         try:

@@ -141,6 +141,25 @@ def test_rebuilding_an_unchanged_folder_comes_from_the_cache(tmp_path, demo_libr
     assert [s.id for s in second.segments] == [s.id for s in first.segments]
 
 
+def test_a_dance_rewritten_since_the_folder_was_opened_is_imported_again(tmp_path, demo_library, monkeypatch):
+    """The folder's key is remembered by the files' times (``cache.remembered_key``), not kept
+    past a rewrite, even one whose modification time is put back."""
+    import os
+    import time
+    monkeypatch.setattr("core.cache.FRESH_SECONDS", 0.02)
+    motion = demo_library.dances[0].motion
+    write_bvh(tmp_path / "one.bvh", motion)
+    time.sleep(0.05)
+    first = build_library(tmp_path, bpm=100)
+    kept = os.stat(tmp_path / "one.bvh")
+    write_bvh(tmp_path / "one.bvh", motion.frames(0, motion.n_frames // 2))
+    os.utime(tmp_path / "one.bvh", ns=(kept.st_atime_ns, kept.st_mtime_ns))
+    messages = []
+    second = build_library(tmp_path, bpm=100, progress=lambda f, m: messages.append(m))
+    assert "loaded from cache" not in messages
+    assert len(second.segments) < len(first.segments)
+
+
 @pytest.mark.parametrize("stretch, mirrors", [(1.04, True), (1.3, False)])
 def test_a_slightly_lopsided_skeleton_mirrors_and_a_very_lopsided_one_does_not(demo_library, stretch, mirrors, caplog):
     from dataclasses import replace
