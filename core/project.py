@@ -106,6 +106,7 @@ class Project:
         self._dance: StitchedDance | None = None
         self._quality: tuple[StitchedDance, dict] | None = None  # the report of that dance
         self._last_stitched: Stitched | None = None  # of any plan, for the next stitch to reuse
+        self._assembled: tuple | None = None  # (plan, fps, song, library, (motion, seams)) of ``dance(fps)``
 
     # -- observation ---------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[str], None]) -> None:
@@ -214,9 +215,14 @@ class Project:
         """(Motion, seam frames) of the current plan stitched on the song, or None without a plan."""
         if self.plan is None:
             return None
-        if fps is not None:
-            from .stitch import assemble
-            return assemble(self.library, self.plan, fps=fps, duration=self.song.features.duration)
+        if fps is not None:  # made once for a plan and rate (the BVH export and its report both read it)
+            made = self._assembled
+            if made is None or made[0] is not self.plan or made[1] != fps or made[2] is not self.song \
+                    or made[3] is not self.library:
+                from .stitch import assemble
+                dance = assemble(self.library, self.plan, fps=fps, duration=self.song.features.duration)
+                made = self._assembled = (self.plan, fps, self.song, self.library, dance)
+            return made[4]
         return self.stitched().motion, self.stitched().seams
 
     def stitched(self) -> "StitchedDance | None":

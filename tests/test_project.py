@@ -22,6 +22,28 @@ def test_generate_keeps_pins_and_fills_every_other_bar(project):
     assert sum(p.pinned for p in plan.placements) == 1
 
 
+def test_a_dance_at_a_frame_rate_is_assembled_once_per_plan(project, monkeypatch):
+    """The CLI writes the dance and then reports on it: one assembly, not two (the report's
+    baseline, the sources cut together, is another assembly, at the plan's own rate)."""
+    import core.stitch
+    calls = []
+    assemble = core.stitch.assemble
+
+    def counted(*a, **k):
+        if "fps" in k:
+            calls.append(k["fps"])
+        return assemble(*a, **k)
+    monkeypatch.setattr(core.stitch, "assemble", counted)
+    project.generate()
+    motion, _ = project.dance(fps=24)
+    project.quality_report(24)
+    assert project.dance(fps=24)[0] is motion and calls == [24]
+    project.dance(fps=30)
+    project.pins = {2: project.library.segments[7].id}
+    project.generate()
+    assert project.dance(fps=24)[0] is not motion and calls == [24, 30, 24]
+
+
 def test_undo_and_redo_restore_pins_likes_and_parameters(project):
     seg = project.library.segments[3].id
     project.history.push(set_pin(project, 1, seg))
