@@ -4,6 +4,8 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import shutil
+import tempfile
 import time
 from pathlib import Path
 
@@ -85,5 +87,36 @@ def save_arrays(kind: str, key: str, arrays: dict[str, np.ndarray], compress: bo
     (np.savez_compressed if compress else np.savez)(buf, **arrays)
     try:
         atomic_write_bytes(cache_dir() / kind / f"{key}.npz", buf.getvalue())
+    except OSError:
+        pass  # a read-only cache only costs speed
+
+
+def load_raw_arrays(kind: str, key: str) -> dict[str, np.ndarray] | None:
+    """The arrays ``save_raw_arrays`` stored under (kind, key), or None if absent or unreadable."""
+    folder = cache_dir() / kind / key
+    try:
+        return {p.stem: np.load(p, allow_pickle=False) for p in sorted(folder.glob("*.npy"))} or None
+    except (OSError, ValueError, EOFError):
+        return None
+
+
+def save_raw_arrays(kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
+    """Store arrays as .npy files of one folder: read straight into memory, with no archive, checksum
+    or inflating (for large arrays read on every run, in the dtype they are used in). The folder
+    appears whole (written under another name and renamed), and replaces a damaged one.
+
+    Not memory-mapped: the layer steps read these arrays whole, and a map's first reads, a page
+    fault per 4 KB, took longer than reading the files (opening 19,000 segments)."""
+    folder = cache_dir() / kind / key
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{key}.", suffix=".tmp"))
+        try:
+            for name, a in arrays.items():
+                np.save(tmp / f"{name}.npy", np.ascontiguousarray(a), allow_pickle=False)
+            shutil.rmtree(folder, ignore_errors=True)
+            os.rename(tmp, folder)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
     except OSError:
         pass  # a read-only cache only costs speed

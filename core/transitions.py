@@ -46,8 +46,9 @@ from .errors import Cancelled
 from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
-# of the cached grouping of listed joins by target (``TransitionGraph.in_edges``); 2: whole lists only
-GROUPED_VERSION = 2
+# of the arrays cached beside a graph (``TransitionGraph._derived``); 2: whole lists only; 3: raw .npy,
+# indices as the gathers take them, the own lists too
+GROUPED_VERSION = 3
 DEEP_K = 256  # joins kept per segment each way, for the steps the first k do not prove
 ROWS_PER_BLOCK = 128  # rows of C_connect computed and reduced at a time, per worker
 PAIRS_PER_BLOCK = 2048  # exact joins computed at a time
@@ -245,35 +246,55 @@ class TransitionGraph:
         return self._in_edges["reversed"]
 
     def in_edges(self, depth: int, own: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The joins listed at ``depth`` grouped by the segment they enter: src [E], starts [M + 1]
-        (B's joins are src[starts[B]:starts[B + 1]]: its own list, cheapest first, then the A
-        listing B that B's list lacks; without ``own``, only those A, none for some B) and
-        C_connect [E]. Made once, and kept in the cache with a cached graph (grouping millions
-        of joins takes longer than reading them)."""
-        cached = self._in_edges.get((depth, own))
-        if cached is not None:
-            return cached
-        key = None if self.key is None else f"{self.key}-in-{depth}{'' if own else '-extra'}-{GROUPED_VERSION}"
-        stored = None if key is None else cache.load_arrays("transitions", key)
-        if stored is not None and all(n in stored for n in ("src", "starts", "cost")) \
-                and len(stored["starts"]) == self.n_segments + 1 and len(stored["src"]) == stored["starts"][-1]:
-            cached = stored["src"], stored["starts"], stored["cost"]
+        """The joins listed at ``depth`` grouped by the segment they enter: src [E] (intp, as the
+        layer steps gather with it), starts [M + 1] (B's joins are src[starts[B]:starts[B + 1]]:
+        its own list, cheapest first, then the A listing B that B's list lacks; without ``own``,
+        only those A, none for some B) and C_connect [E] (``_derived``: grouping millions of
+        joins takes longer than reading them)."""
+        return self._derived(f"in-{depth}{'' if own else '-extra'}", ("src", "starts", "cost"),
+                             lambda: self._grouped(depth, own),
+                             lambda src, starts, cost: len(starts) == self.n_segments + 1
+                             and len(src) == len(cost) == starts[-1] and src.dtype == np.intp)
+
+    def own_lists(self, depth: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each segment's own list of predecessors at ``depth`` as a row of src [M, depth] (intp), and
+        which of each A's ``depth`` cheapest successors B are joins B's own list lacks, extra [M, depth]
+        bool (``_derived``)."""
+        M = self.n_segments
+
+        def make() -> tuple[np.ndarray, np.ndarray]:
+            into = np.take(np.ascontiguousarray(self.pred_cost[:, depth - 1]), self.succ[:, :depth])
+            return np.ascontiguousarray(self.pred[:, :depth], np.intp), self.succ_cost[:, :depth] >= into
+        return self._derived(f"own-{depth}", ("src", "extra"), make,
+                             lambda src, extra: src.shape == extra.shape == (M, depth) and src.dtype == np.intp)
+
+    def _derived(self, name: str, fields: tuple[str, ...], make: Callable[[], tuple], valid: Callable[..., bool]):
+        """The arrays ``make()`` derives from the graph (named ``fields``), made once per graph; a
+        cached graph keeps them in the cache beside it (``cache.save_raw_arrays``: read as they are
+        used, where reading a zip and converting its arrays took 1 s of opening 19,000 segments),
+        made again where ``valid`` finds them damaged."""
+        made = self._in_edges.get(name)
+        if made is not None:
+            return made
+        key = None if self.key is None else f"{self.key}-{name}-{GROUPED_VERSION}"
+        stored = None if key is None else cache.load_raw_arrays("transitions", key)
+        if stored is not None and all(n in stored for n in fields) and valid(*(stored[n] for n in fields)):
+            made = tuple(stored[n] for n in fields)
         else:
             if stored is not None:
-                log.warning("the cached grouped joins %s of a transition graph are damaged; grouping them again",
-                            key[:12])
-            elif key is not None:  # a new graph, or one cached before this grouping's version
-                log.info("grouping the listed joins of transition graph %s (kept in the cache)", key[:12])
-            cached = self._grouped(depth, own)
+                log.warning("the cached %s of transition graph %s are damaged; making them again", name, key[:12])
+            elif key is not None:  # a new graph, or one cached before this version
+                log.info("making the %s of transition graph %s (kept in the cache)", name, key[:12])
+            made = make()
             if key is not None:
-                cache.save_arrays("transitions", key, dict(zip(("src", "starts", "cost"), cached)), compress=False)
-        self._in_edges[(depth, own)] = cached
-        return cached
+                cache.save_raw_arrays("transitions", key, dict(zip(fields, made)))
+        self._in_edges[name] = made
+        return made
 
     def _grouped(self, depth: int, own: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``in_edges`` computed."""
         M = self.n_segments
-        src = np.repeat(np.arange(M, dtype=np.int32), depth)
+        src = np.repeat(np.arange(M, dtype=np.intp), depth)
         dst, cost = self.succ[:, :depth].ravel(), self.succ_cost[:, :depth].ravel()
         # a join cheaper than B's depth-th predecessor is in B's own list already
         extra = cost >= self.pred_cost[dst, depth - 1]
@@ -290,7 +311,7 @@ class TransitionGraph:
         lists = (starts[:-1, None] + np.arange(depth)).ravel()
         rank = np.arange(len(dst)) - (np.cumsum(counts) - counts)[dst]  # place within B's extra joins
         at = starts[dst] + depth + rank
-        all_src = np.empty(starts[-1], np.int32)
+        all_src = np.empty(starts[-1], np.intp)
         all_cost = np.empty(starts[-1], np.float32)
         all_src[lists], all_cost[lists] = self.pred[:, :depth].ravel(), self.pred_cost[:, :depth].ravel()
         all_src[at], all_cost[at] = src, cost
@@ -446,7 +467,7 @@ class ListedJoins:
         """The listed joins, grouped by target (B's own list, then the A listing B it lacks)."""
         src, starts, cost = graph.in_edges(depth)
         self.starts = starts
-        self.src = src.astype(np.intp)  # numpy gathers with int32 indices at half the speed
+        self.src = src  # intp: numpy gathers with int32 indices at half the speed
         self.weight = (beta * cost).astype(np.float32, copy=False)
 
     @property
@@ -509,16 +530,14 @@ class DeepJoins(ListedJoins):
     """
 
     def _read(self, graph: "TransitionGraph", depth: int, beta: float) -> None:
-        self.own_src = np.ascontiguousarray(graph.pred[:, :depth], np.intp)
+        self.own_src, self.succ_extra = graph.own_lists(depth)
         self.own_weight = (beta * graph.pred_cost[:, :depth]).astype(np.float32, copy=False)
-        src, self.extra_starts, cost = graph.in_edges(depth, own=False)
-        self.extra_src = src.astype(np.intp)
+        self.extra_src, self.extra_starts, cost = graph.in_edges(depth, own=False)
         self.extra_weight = (beta * cost).astype(np.float32, copy=False)
         self.with_extras = np.flatnonzero(np.diff(self.extra_starts))  # B that any A lists without B listing it
         # the successor lists, to read the extras forward from a few sources
         self.succ = graph.succ[:, :depth]
         self.succ_weight = (beta * graph.succ_cost[:, :depth]).astype(np.float32, copy=False)
-        self.succ_extra = graph.succ_cost[:, :depth] >= graph.pred_cost[self.succ, depth - 1]  # as ``in_edges`` tests
 
     @property
     def n_joins(self) -> int:

@@ -52,3 +52,23 @@ def test_a_file_changed_a_moment_ago_is_not_remembered(files):
     before = set(memos.iterdir()) if memos.is_dir() else set()
     cache.remembered_key(*files)
     assert (set(memos.iterdir()) if memos.is_dir() else set()) == before
+
+
+def test_raw_arrays_come_back_equal_in_their_dtypes():
+    import numpy as np
+    arrays = {"src": np.arange(12, dtype=np.intp).reshape(3, 4), "cost": np.linspace(0, 1, 5, dtype=np.float32)}
+    cache.save_raw_arrays("test", "round-trip", arrays)
+    back = cache.load_raw_arrays("test", "round-trip")
+    assert set(back) == set(arrays) and all(np.array_equal(back[k], a) and back[k].dtype == a.dtype
+                                             for k, a in arrays.items())
+    cache.save_raw_arrays("test", "round-trip", {"src": arrays["src"][:1]})  # replaced whole
+    assert set(cache.load_raw_arrays("test", "round-trip")) == {"src"}
+
+
+def test_a_truncated_raw_array_is_no_entry():
+    import numpy as np
+    cache.save_raw_arrays("test", "truncated", {"a": np.arange(1000.0)})
+    path = cache.cache_dir() / "test" / "truncated" / "a.npy"
+    path.write_bytes(path.read_bytes()[:500])
+    assert cache.load_raw_arrays("test", "truncated") is None
+    assert cache.load_raw_arrays("test", "absent") is None

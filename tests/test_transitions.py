@@ -311,7 +311,7 @@ def test_the_graph_is_cached_by_content_and_a_damaged_entry_is_rebuilt(caplog):
     assert graph_key(other, 10) != key
 
 
-def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_grouped_again(caplog):
+def test_a_cached_graphs_grouped_joins_and_own_lists_are_kept_with_it_and_a_damaged_entry_is_made_again(caplog):
     f = random_library(300, seed=10).features
     fresh = build_graph(f, k=6, deep=12)  # not cached: its joins are grouped in memory only
     cached_graph(f, k=6, deep=12)
@@ -322,15 +322,29 @@ def test_a_cached_graphs_grouped_joins_are_kept_with_it_and_a_damaged_entry_is_g
         got = graph.in_edges(depth, own)
         assert all(np.array_equal(a, b) for a, b in zip(got, expected))
         key = f"{graph.key}-in-{depth}{'' if own else '-extra'}-{transitions.GROUPED_VERSION}"
-        stored = cache.load_arrays("transitions", key)
+        stored = cache.load_raw_arrays("transitions", key)
         assert all(np.array_equal(stored[n], a) for n, a in zip(("src", "starts", "cost"), expected))
-        cache.save_arrays("transitions", key, {"src": stored["src"][:5], "starts": stored["starts"],
+        cache.save_raw_arrays("transitions", key, {"src": stored["src"][:5], "starts": stored["starts"],
                                                "cost": stored["cost"]})  # damaged
         with caplog.at_level(logging.WARNING, logger="choreo"):
             again = cached_graph(f, k=6, deep=12).in_edges(depth, own)
         assert "damaged" in caplog.text
         caplog.clear()
         assert all(np.array_equal(a, b) for a, b in zip(again, expected))
+    expected = fresh.own_lists(12)
+    assert np.array_equal(expected[0], fresh.pred[:, :12])
+    # A -> B is an extra join exactly where B's own list lacks A
+    for a in range(300):
+        for j, b in enumerate(fresh.succ[a, :12]):
+            assert expected[1][a, j] == (a not in fresh.pred[b, :12]) or fresh.succ_cost[a, j] == fresh.pred_cost[b, 11]
+    assert all(np.array_equal(a, b) for a, b in zip(graph.own_lists(12), expected))
+    key = f"{graph.key}-own-12-{transitions.GROUPED_VERSION}"
+    stored = cache.load_raw_arrays("transitions", key)
+    assert np.array_equal(stored["src"], expected[0]) and np.array_equal(stored["extra"], expected[1])
+    cache.save_raw_arrays("transitions", key, {"src": stored["src"][:, :3], "extra": stored["extra"]})  # damaged
+    with caplog.at_level(logging.WARNING, logger="choreo"):
+        again = cached_graph(f, k=6, deep=12).own_lists(12)
+    assert "damaged" in caplog.text and all(np.array_equal(a, b) for a, b in zip(again, expected))
     # and the layer step over them is the dense one
     cost = np.random.default_rng(3).random(300).astype(np.float32)
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
