@@ -288,6 +288,8 @@ class TransitionGraph:
             made = make()
             if key is not None:
                 cache.save_raw_arrays("transitions", key, dict(zip(fields, made)))
+                for old in (cache.cache_dir() / "transitions").glob(f"{self.key}-{name}-*.npz"):
+                    old.unlink(missing_ok=True)  # an earlier version's (zipped) copy: never read again
         self._in_edges[name] = made
         return made
 

@@ -317,10 +317,13 @@ def test_a_cached_graphs_grouped_joins_and_own_lists_are_kept_with_it_and_a_dama
     cached_graph(f, k=6, deep=12)
     graph = cached_graph(f, k=6, deep=12)  # as a later run opens it
     from core import cache
+    earlier = cache.cache_dir() / "transitions" / f"{graph.key}-in-6-2.npz"  # an earlier version's grouping
+    earlier.write_bytes(b"old")
     for depth, own in ((6, True), (12, True), (12, False)):
         expected = fresh.in_edges(depth, own)
         got = graph.in_edges(depth, own)
         assert all(np.array_equal(a, b) for a, b in zip(got, expected))
+        assert not earlier.exists()
         key = f"{graph.key}-in-{depth}{'' if own else '-extra'}-{transitions.GROUPED_VERSION}"
         stored = cache.load_raw_arrays("transitions", key)
         assert all(np.array_equal(stored[n], a) for n, a in zip(("src", "starts", "cost"), expected))
