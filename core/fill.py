@@ -468,10 +468,12 @@ class Filler:
             batch = batch[np.isfinite(bound[batch])]
             done += MEND_CANDIDATES
             cost = self.node[q, batch].astype(float)
-            for seg, *_, side in ends:
-                pair = g.pair_costs(np.full(len(batch), seg), batch) if side == "out" else \
-                    g.pair_costs(batch, np.full(len(batch), seg))
-                cost += self.beta * np.where(batch == seg, np.inf, pair)
+            if ends:  # both neighbours' joins in one call (a call's own work was most of a small one)
+                a, b = zip(*[(np.full(len(batch), seg), batch) if side == "out" else (batch, np.full(len(batch), seg))
+                             for seg, *_, side in ends])
+                pairs = g.pair_costs(np.concatenate(a), np.concatenate(b)).reshape(len(ends), len(batch))
+                for (seg, *_), pair in zip(ends, pairs):
+                    cost += self.beta * np.where(batch == seg, np.inf, pair)
             for c, b in zip(cost.tolist(), batch.tolist()):
                 heapq.heappush(known, (c, b))
 
