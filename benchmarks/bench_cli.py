@@ -11,7 +11,8 @@ prints its quality report. Printed: the seconds of the first run and of each lat
 the largest peak resident memory of any run. Then, in this process, the hardest fill for that
 library: K bars of equal length with random climax levels (every bar fitted by every segment,
 the music cost no help in telling near-duplicate moves apart), and a re-fill after one pin.
-Before and after, the machine's pace (``bench_engine.machine_pace_ms``).
+Before and after, the machine's pace (``bench_engine.machine_pace_ms``), and the share of CPU
+time the host took meanwhile (``bench_engine.stolen_share``).
 """
 from __future__ import annotations
 
@@ -62,9 +63,9 @@ def main() -> None:
     argv = sys.argv[1:]
     get = lambda flag, default: int(argv[argv.index(flag) + 1]) if flag in argv else default
     n_dances, bars, runs = get("--dances", 910), get("--bars", 90), get("--runs", 3)
-    from bench_engine import machine_pace_ms
+    from bench_engine import cpu_counters, machine_pace_ms, stolen_share
     from bench_session import dance_library
-    pace = machine_pace_ms()
+    pace, counters = machine_pace_ms(), cpu_counters()
     t0 = time.perf_counter()
     lib = dance_library(n_dances)  # written once, imported on every core
     made = {"library_s": round(time.perf_counter() - t0, 1), "segments": len(lib)}
@@ -81,7 +82,8 @@ def main() -> None:
     print(json.dumps({"machine_pace_ms_before": pace, **made, "song_bars": bars, "first_run_s": seconds[0], "cached_runs_s": seconds[1:],
                       "peak_rss_mb_of_any_run": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
                       "last_output": done.stdout.strip().splitlines()[0],
-                      "hardest_fill": hardest_fill(folder, bars), "machine_pace_ms_after": machine_pace_ms()}, indent=2))
+                      "hardest_fill": hardest_fill(folder, bars), "machine_pace_ms_after": machine_pace_ms(),
+                      "cpu_time_stolen_by_the_host": stolen_share(counters, cpu_counters())}, indent=2))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ far (sizes run in increasing order, so each line's peak is its own). Also, when
 ``../shared/data/bvh`` is there, a library of real motion: the Perfume dances
 cut at 24 tempi (mirrored); and last, at 500 segments, scipy's Dijkstra on the
 explicit bar-layered graph for the same costs. Before and after, the machine's pace
-(``machine_pace_ms``: one fixed layer row), by which figures from different hours compare.
+(``machine_pace_ms``: one fixed layer row), and the share of CPU time the virtual machine's
+host took meanwhile (``stolen_share``): figures from different hours compare only with both.
 """
 from __future__ import annotations
 
@@ -56,6 +57,26 @@ def machine_pace_ms(repeat: int = 51) -> float:
         np.min(np.take(cost, src) + weight, axis=1)
         times.append(time.perf_counter() - t)
     return round(1e3 * float(np.median(times)), 3)
+
+
+def cpu_counters() -> list[int] | None:
+    """The machine's CPU time counters (``/proc/stat``'s first line, in ticks), None where absent."""
+    try:
+        with open("/proc/stat") as fh:
+            return [int(x) for x in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+
+
+def stolen_share(before: list[int] | None, after: list[int] | None) -> float | None:
+    """Of the CPU time used between two ``cpu_counters`` readings, the share the virtual
+    machine's host took for others (steal): on this machine it ran at 25 % at slow hours, when
+    every figure was up to twice its value at quiet ones."""
+    if before is None or after is None or len(before) < 8:
+        return None
+    d = [b - a for a, b in zip(before, after)]
+    used = d[0] + d[1] + d[2] + d[5] + d[6] + d[7]  # user, nice, system, irq, softirq, steal
+    return round(d[7] / used, 3) if used > 0 else None
 
 
 def timed(fn, repeat=3):
@@ -219,6 +240,7 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
 
 
 def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
+    counters = cpu_counters()
     out: dict = {"machine_pace_ms_before": machine_pace_ms(), "fill": [], "dijkstra_check": None,
                  "feedback_round_s": {}}
     sizes = sizes or ((500, 2000) if quick else (500, 2000, 20000))
@@ -253,6 +275,7 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
         build_library(folder)
         out["demo_import_s"] = {"cold": round(first, 3), "warm": round(time.perf_counter() - t0, 3)}
     out["machine_pace_ms_after"] = machine_pace_ms()
+    out["cpu_time_stolen_by_the_host"] = stolen_share(counters, cpu_counters())
     return out
 
 
