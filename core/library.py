@@ -151,6 +151,7 @@ class Library:
     build: dict = field(default_factory=dict)  # build_library's options, to rebuild from ``source``
     skipped: list[tuple[str, str]] = field(default_factory=list)  # (file, why) left out of the import
     foot_skating: float | None = None  # ``core.quality.library_foot_skating``, measured once
+    standing: np.ndarray | None = None  # [2, 2] ``core.stitch.library_standing``, measured once
 
     def __post_init__(self) -> None:
         self._by_id = {s.id: i for i, s in enumerate(self.segments)}
@@ -610,6 +611,8 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     lib = Library(ref, roles, fps, dances, segments, _assemble(parts), str(folder),
                   {"bpm": bpm, "mirror": mirror, "beats_per_bar": beats_per_bar}, sorted(skipped))
     library_foot_skating(lib)  # the quality report's baseline, kept in the file
+    from .stitch import library_standing  # (stitch reads libraries)
+    library_standing(lib)  # kept in the file too: 0.3 s of every stitch's first at 910 dances
     if use_cache:
         save_library(cached, lib)
     # the joins do not depend on the song: computed (and cached) once, as part of the import
@@ -655,6 +658,7 @@ def save_library(path: str | os.PathLike, lib: Library) -> None:
             "segments": [[s.id, s.dance, s.bar, s.start, s.stop, s.duration] for s in lib.segments],
             "sim_scale": lib.features.sim_scale, "build": lib.build, "skipped": lib.skipped,
             "foot_skating": lib.foot_skating,
+            "standing": None if lib.standing is None else np.asarray(lib.standing, float).tolist(),
             "music": [{"frames": 0 if d.music_frames is None else len(d.music_frames), "offset": d.music_offset,
                        "present": d.music_frames is not None} for d in lib.dances]}
     arrays = {k: v for k, v in lib.features.__dict__.items() if isinstance(v, np.ndarray)}
@@ -730,7 +734,22 @@ def _library_from(path: Path, arrays: dict, meta: dict) -> Library:
     features = SegmentFeatures(sim_scale=float(meta["sim_scale"]), **arrays)
     return Library(sk, {k: int(v) for k, v in meta["roles"].items()}, fps, dances, segments, features,
                    meta.get("source", str(path)), dict(meta.get("build") or {}),
-                   [tuple(item) for item in meta.get("skipped", [])], _optional_number(meta, "foot_skating"))
+                   [tuple(item) for item in meta.get("skipped", [])], _optional_number(meta, "foot_skating"),
+                   _optional_heights(meta, "standing"))
+
+
+def _optional_heights(meta: dict, key: str) -> np.ndarray | None:
+    """Heel and toe heights of each foot [2, 2] the header may lack (files written before they were kept)."""
+    value = meta.get(key)
+    if value is None:
+        return None
+    try:
+        heights = np.array(value, float)
+    except (TypeError, ValueError):
+        heights = None
+    if heights is None or heights.shape != (2, 2) or not np.isfinite(heights).all():
+        raise ValueError(f"header field '{key}' is {value!r}, not two feet's heel and toe heights")
+    return heights
 
 
 def _optional_number(meta: dict, key: str) -> float | None:

@@ -304,9 +304,9 @@ def _turned_points(points: np.ndarray, turn: float, shift: np.ndarray) -> np.nda
 def library_standing(lib: Library) -> np.ndarray:
     """[2, 2] standing heights of heel and toe of each foot over the library's dances
     (``core.motion.feet.standing_heights`` of up to STANDING_FRAMES frames spread over them),
-    made once per library: every stretch of every dance then finds its contacts alike,
-    whatever else is in the plan."""
-    standing = getattr(lib, "_standing", None)
+    made once per library (at its import, kept in its file): every stretch of every dance then
+    finds its contacts alike, whatever else is in the plan."""
+    standing = lib.standing  # a library file keeps what its import measured
     if standing is None:
         motions = [d.motion for d in lib.dances]
         step = max(1, int(np.ceil(sum(m.n_frames for m in motions) / STANDING_FRAMES)))
@@ -314,7 +314,7 @@ def library_standing(lib: Library) -> np.ndarray:
         rot = np.concatenate([np.asarray(m.rotations) for m in motions])
         trans = np.concatenate([np.asarray(m.translations) for m in motions])
         standing = standing_heights(joint_positions(Motion(lib.skeleton, lib.fps, rot, trans)), lib.roles)
-        lib._standing = standing
+        lib.standing = standing
     return standing
 
 

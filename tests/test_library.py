@@ -265,20 +265,54 @@ def test_a_library_keeps_the_foot_skating_its_import_measured(demo_library, tmp_
     assert load_library(tmp_path / "lib.choreolib").foot_skating == demo_library.foot_skating
 
 
-def test_a_library_file_from_before_the_foot_skating_was_kept_loads_and_measures_it(demo_library, tmp_path):
-    from core.quality import library_foot_skating
-    path = tmp_path / "old.choreolib"
-    save_library(path, demo_library)
+def test_a_library_keeps_the_standing_foot_heights_its_import_measured(tmp_path, demo_library):
+    """The stitch's contact heights (FK over frames of every dance) are measured at import."""
+    import core.stitch
+    folder = small_folder(tmp_path / "dances", demo_library, n=2)
+    lib = build_library(folder, bpm=100, use_cache=False)
+    assert lib.standing is not None
+    fresh = load_library(saved(lib, tmp_path))
+    fresh.standing = None
+    assert np.allclose(core.stitch.library_standing(fresh), lib.standing)
+    assert np.array_equal(load_library(saved(lib, tmp_path)).standing, lib.standing)
+
+
+def saved(lib, tmp_path):
+    path = tmp_path / "saved.choreolib"
+    save_library(path, lib)
+    return path
+
+
+def rewritten_header(path, change) -> None:
+    """The library file at ``path`` with its JSON header changed by ``change(meta)``."""
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
     meta = json.loads(arrays["meta"].tobytes().decode())
-    del meta["foot_skating"]
+    change(meta)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     with open(path, "wb") as fh:
         np.savez(fh, **arrays)
+
+
+def test_a_library_file_from_before_the_foot_skating_and_standing_heights_were_kept_loads_and_measures_them(
+        demo_library, tmp_path):
+    import core.stitch
+    from core.quality import library_foot_skating
+    path = tmp_path / "old.choreolib"
+    save_library(path, demo_library)
+    rewritten_header(path, lambda meta: [meta.pop("foot_skating"), meta.pop("standing")])
     old = load_library(path)
-    assert old.foot_skating is None
+    assert old.foot_skating is None and old.standing is None
     assert library_foot_skating(old) == pytest.approx(demo_library.foot_skating)
+    assert np.allclose(core.stitch.library_standing(old), core.stitch.library_standing(demo_library))
+
+
+def test_a_library_file_whose_standing_heights_are_not_two_feet_is_refused(demo_library, tmp_path):
+    path = tmp_path / "bad.choreolib"
+    save_library(path, demo_library)
+    rewritten_header(path, lambda meta: meta.update(standing=[[0.1, 0.2]]))
+    with pytest.raises(LibraryError, match="standing"):
+        load_library(path)
 
 
 def test_the_least_shape_distance_is_the_least_over_its_rows_and_computes_each_row_once(monkeypatch):
