@@ -110,6 +110,8 @@ def save_raw_arrays(kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
     folder = cache_dir() / kind / key
     try:
         folder.parent.mkdir(parents=True, exist_ok=True)
+        for orphan in folder.parent.glob(f".{key}.*.tmp"):  # of an earlier, interrupted save
+            shutil.rmtree(orphan, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{key}.", suffix=".tmp"))
         try:
             for name, a in arrays.items():

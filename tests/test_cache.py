@@ -65,6 +65,15 @@ def test_raw_arrays_come_back_equal_in_their_dtypes():
     assert set(cache.load_raw_arrays("test", "round-trip")) == {"src"}
 
 
+def test_an_interrupted_save_of_raw_arrays_leaves_nothing_behind_the_next():
+    import numpy as np
+    orphan = cache.cache_dir() / "test" / ".interrupted.abc123.tmp"
+    orphan.mkdir(parents=True)
+    (orphan / "a.npy").write_bytes(b"half")
+    cache.save_raw_arrays("test", "interrupted", {"a": np.arange(3)})
+    assert not orphan.exists() and list(cache.load_raw_arrays("test", "interrupted")["a"]) == [0, 1, 2]
+
+
 def test_a_truncated_raw_array_is_no_entry():
     import numpy as np
     cache.save_raw_arrays("test", "truncated", {"a": np.arange(1000.0)})
