@@ -559,6 +559,10 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         try:
             lib = load_library(cached)
             lib.source = str(folder)
+            if lib.standing is None:  # cached before imports kept them: measured once more, and kept
+                from .stitch import library_standing
+                library_standing(lib)
+                save_library(cached, lib)
             library_graph(lib, lambda f, m: report(0.9 + 0.1 * f, m))
             report(1.0, "loaded from cache")
             return lib

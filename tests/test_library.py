@@ -307,6 +307,24 @@ def test_a_library_file_from_before_the_foot_skating_and_standing_heights_were_k
     assert np.allclose(core.stitch.library_standing(old), core.stitch.library_standing(demo_library))
 
 
+def test_a_library_cached_before_its_standing_heights_were_kept_gets_them_once(tmp_path, demo_library):
+    from core import cache
+    folder = small_folder(tmp_path / "dances", demo_library, n=2)
+    first = build_library(folder, bpm=100)
+    cached = next(p for p in (cache.cache_dir() / "libraries").glob("*.npz")
+                  if load_library(p).source == str(folder))
+    rewritten_header(cached, lambda meta: meta.pop("standing"))
+    before = load_library(cached)
+    assert before.standing is None
+    motion = np.array(before.dances[1].motion.rotations)
+    messages = []
+    again = build_library(folder, bpm=100, progress=lambda f, m: messages.append(m))
+    assert messages == ["loaded from cache"]
+    assert np.allclose(again.standing, first.standing)
+    assert np.allclose(load_library(cached).standing, first.standing)
+    assert np.array_equal(load_library(cached).dances[1].motion.rotations, motion)  # the rest as it was
+
+
 def test_a_library_file_whose_standing_heights_are_not_two_feet_is_refused(demo_library, tmp_path):
     path = tmp_path / "bad.choreolib"
     save_library(path, demo_library)
