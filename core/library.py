@@ -562,7 +562,10 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
             if lib.standing is None:  # cached before imports kept them: measured once more, and kept
                 from .stitch import library_standing
                 library_standing(lib)
-                save_library(cached, lib)
+                try:
+                    save_library(cached, lib)
+                except OSError:
+                    pass  # a read-only cache only costs speed
             library_graph(lib, lambda f, m: report(0.9 + 0.1 * f, m))
             report(1.0, "loaded from cache")
             return lib

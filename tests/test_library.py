@@ -325,6 +325,24 @@ def test_a_library_cached_before_its_standing_heights_were_kept_gets_them_once(t
     assert np.array_equal(load_library(cached).dances[1].motion.rotations, motion)  # the rest as it was
 
 
+def test_a_read_only_cache_still_opens_a_library_cached_before_its_standing_heights_were_kept(
+        tmp_path, demo_library, monkeypatch):
+    import core.library
+    from core import cache
+    folder = small_folder(tmp_path / "dances", demo_library, n=3)  # not the folder of the test before
+    first = build_library(folder, bpm=100)
+    cached = next(p for p in (cache.cache_dir() / "libraries").glob("*.npz")
+                  if load_library(p).source == str(folder))
+    rewritten_header(cached, lambda meta: meta.pop("standing"))
+
+    def read_only(path, lib):
+        raise PermissionError(13, "Permission denied", str(path))
+    monkeypatch.setattr(core.library, "save_library", read_only)
+    messages = []
+    again = build_library(folder, bpm=100, progress=lambda f, m: messages.append(m))
+    assert messages == ["loaded from cache"] and np.allclose(again.standing, first.standing)
+
+
 def test_a_library_file_whose_standing_heights_are_not_two_feet_is_refused(demo_library, tmp_path):
     path = tmp_path / "bad.choreolib"
     save_library(path, demo_library)
