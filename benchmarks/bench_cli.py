@@ -79,7 +79,8 @@ def main() -> None:
         seconds.append(round(time.perf_counter() - t0, 2))
         if done.returncode != 0:
             raise SystemExit(done.stderr)
-    print(json.dumps({"machine_pace_ms_before": pace, **made, "song_bars": bars, "first_run_s": seconds[0], "cached_runs_s": seconds[1:],
+    print(json.dumps({"machine_pace_ms_before": pace, **made, "song_bars": bars, "first_run_s": seconds[0],
+                      "cached_runs_s": seconds[1:],
                       "peak_rss_mb_of_any_run": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
                       "last_output": done.stdout.strip().splitlines()[0],
                       "hardest_fill": hardest_fill(folder, bars), "machine_pace_ms_after": machine_pace_ms(),

@@ -46,7 +46,8 @@ def machine_pace_ms(repeat: int = 51) -> float:
     """Milliseconds of one fixed layer row (the least over 256 random joins into each of 2,250
     segments, a real-motion lower-bound row's size and memory pattern), median of ``repeat``.
     This machine's speed drifts by up to 2x from hour to hour; a benchmark prints its pace
-    before and after, so that figures from different runs compare once divided by it."""
+    before and after, and runs compare only where their paces (and ``stolen_share``) agree: it
+    is no divisor (at one stop the fills slowed by more than it did)."""
     rng = np.random.default_rng(0)
     src = rng.integers(0, 2250, (2250, 256)).astype(np.intp)
     weight = rng.random((2250, 256), dtype=np.float32)
@@ -70,8 +71,8 @@ def cpu_counters() -> list[int] | None:
 
 def stolen_share(before: list[int] | None, after: list[int] | None) -> float | None:
     """Of the CPU time used between two ``cpu_counters`` readings, the share the virtual
-    machine's host took for others (steal): on this machine it ran at 25 % at slow hours, when
-    every figure was up to twice its value at quiet ones."""
+    machine's host took for others (steal): on this machine 16-25 % in some slow runs (others
+    were slow with 3 %, so a low share does not mean a quiet hour)."""
     if before is None or after is None or len(before) < 8:
         return None
     d = [b - a for a, b in zip(before, after)]
