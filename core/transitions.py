@@ -41,7 +41,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import cache
+from . import cache, kernels
 from .errors import Cancelled
 from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
 
@@ -112,12 +112,23 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
 
 
 def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhile: Callable | None = None,
-                  meanwhile_joins: int = 0):
+                  meanwhile_joins: int = 0, start: np.ndarray | None = None):
     """min over j of cost[src[b, j]] + weight[b, j] for each row b of src, weight [G, n]; long
     inputs split by rows over every core. With ``meanwhile``, (that, meanwhile()): the call, about
-    ``meanwhile_joins`` joins of work, runs on this thread, which reads fewer rows for it."""
+    ``meanwhile_joins`` joins of work, runs on this thread, which reads fewer rows for it.
+
+    With ``start`` [G], each row of ``weight`` ascending: the least of start[b] and that, read by
+    the compiled loop where it is loaded (``core.kernels``: a row only as far as a join could
+    lower it), else whole.
+    """
+    out = None if start is None else np.array(start, np.float32)
+    least = None if start is None else np.float32(np.min(cost))
+
     def part(r0: int, r1: int) -> np.ndarray:
-        return np.min(np.take(cost, src[r0:r1]) + weight[r0:r1], axis=1, initial=np.inf)
+        if out is not None and kernels.least_per_sorted_row(cost, least, src, weight, out, r0, r1):
+            return out[r0:r1]
+        rows = np.min(np.take(cost, src[r0:r1]) + weight[r0:r1], axis=1, initial=np.inf)
+        return rows if out is None else np.minimum(rows, out[r0:r1], out=rows)
 
     if src.size < PARALLEL_JOINS or CORES == 1:
         rows = part(0, len(src))
@@ -574,10 +585,13 @@ class DeepJoins(ListedJoins):
         the rest, exactly as reading every listed join gives it; the joins read; and the result
         of ``meanwhile()`` (about ``meanwhile_joins`` of work), run on this thread while other
         cores read the own lists (None)."""
-        low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None), meanwhile_joins)
         if self.complete:
+            low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None),
+                                       meanwhile_joins)
             return low, self.own_src.size, other
-        np.minimum(low, self.bound(cost), out=low)
+        # from the bound, which the own lists' joins past their first few rarely lower
+        low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None), meanwhile_joins,
+                                   start=self.bound(cost))
         reach = np.max(low.astype(np.float64) - self.floor_in)  # float64: the differences exact
         sources = np.flatnonzero(cost < reach)
         if len(sources) * self.succ.shape[1] > len(self.extra_src):  # most would: by target
@@ -643,6 +657,8 @@ class LayerRelaxer:
         cheapest successors are read again, a few per target)."""
         if self._second is None:
             self._second = DeepJoins(self.graph, self.graph.pred.shape[1], self.beta)
+            if not self._second.complete:  # its lower rows are read by the compiled loop once loaded
+                kernels.load_in_background()
         return self._second
 
     @property

@@ -7,7 +7,7 @@ import pytest
 from core.connect import connect_cost_matrix, connect_cost_pairs
 from core.errors import Cancelled
 from core.fill import Filler, layered_shortest_path
-from core import transitions
+from core import kernels, transitions
 from core.transitions import LayerRelaxer, build_graph, cached_graph, graph_from_matrix, least_per_group
 from resources.synthetic_library import random_library
 
@@ -206,12 +206,18 @@ def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monke
     assert relaxer.lower_rows == 1
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("leading", ["few", "many"])
-def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading):
+def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, compiled, monkeypatch):
     """The least over every listed join into B (its own deep list and each A listing B) and the
-    bound over the joins neither end lists, as reading every listed join gives it. From a row a
-    few segments lead, only their extra joins are read; where many sources can lower some B (its
-    own predecessors all dear, the cheap sources those whose own lists end highest), every one."""
+    bound over the joins neither end lists, as reading every listed join gives it, whether the own
+    lists are read by the compiled loop (``core.kernels``) or, before it is loaded, whole. From a
+    row a few segments lead, only their extra joins are read; where many sources can lower some B
+    (its own predecessors all dear, the cheap sources those whose own lists end highest), every one."""
+    if compiled:
+        assert kernels.wait_until_loaded()
+    else:
+        monkeypatch.setattr(kernels, "_least_sorted", None)
     f = random_library(300, seed=8).features
     graph = build_graph(f, k=4, deep=8)
     relaxer = LayerRelaxer(graph, beta=0.5)
