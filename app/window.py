@@ -11,6 +11,7 @@ from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QUndoCommand, QUn
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox, QProgressBar,
                                QProgressDialog, QScrollArea, QSplitter, QToolBar)
 
+from core import kernels
 from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.music.beats import TRACKER_NAMES
@@ -141,6 +142,7 @@ class MainWindow(QMainWindow):
         self.project.subscribe(self.on_project_changed)
         self.timeline.setFocus()
         self.load_document()
+        QTimer.singleShot(0, kernels.load_in_background)  # the layer steps' compiled loop, once the window is up
 
     # -- building -------------------------------------------------------------------------------------
     def _action(self, menu, text, slot, shortcut=None, tip=None) -> QAction:

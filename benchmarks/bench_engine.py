@@ -13,6 +13,8 @@ cut at 24 tempi (mirrored); and last, at 500 segments, scipy's Dijkstra on the
 explicit bar-layered graph for the same costs. Before and after, the machine's pace
 (``machine_pace_ms``: one fixed layer row), and the share of CPU time the virtual machine's
 host took meanwhile (``stolen_share``): figures from different hours compare only with both.
+The fills run as in the studio, which loads the layer steps' compiled loop at launch
+(``core.kernels``; its load time is printed).
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ from scipy.sparse.csgraph import dijkstra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from core import kernels  # noqa: E402
 from core.connect import connect_cost_matrix  # noqa: E402
 from core.fill import Fill, Filler, brute_force, repetition_violation  # noqa: E402
 from core.library import Library, Segment, SegmentFeatures  # noqa: E402
@@ -244,6 +247,9 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     counters = cpu_counters()
     out: dict = {"machine_pace_ms_before": machine_pace_ms(), "fill": [], "dijkstra_check": None,
                  "feedback_round_s": {}}
+    t0 = time.perf_counter()  # the fills as the studio runs them: it loads the compiled loop at launch
+    out["compiled_loop_loaded"] = kernels.wait_until_loaded()
+    out["compiled_loop_load_s"] = round(time.perf_counter() - t0, 3)
     sizes = sizes or ((500, 2000) if quick else (500, 2000, 20000))
     for M in sizes:
         lib = random_library(M)

@@ -126,7 +126,9 @@ def style_fidelity(tmp: Path) -> dict:
 
 def main() -> None:
     quick = "--quick" in sys.argv
+    from core import kernels
     from resources.demo import demo_library_path
+    kernels.wait_until_loaded()  # as the studio loads it at launch
     demo = load_library(demo_library_path())
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

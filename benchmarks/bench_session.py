@@ -32,7 +32,9 @@ from core.project import Project, set_pin, toggle_like  # noqa: E402
 
 def main() -> None:
     cycles = int(sys.argv[sys.argv.index("--cycles") + 1]) if "--cycles" in sys.argv else 10_000
+    from core import kernels
     from resources.demo import demo_library_path, demo_song
+    kernels.wait_until_loaded()  # as the studio loads it at launch
     p = Project(song_path=str(demo_song()))
     if "--dances" in sys.argv:
         p._library = dance_library(int(sys.argv[sys.argv.index("--dances") + 1]))

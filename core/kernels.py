@@ -2,11 +2,13 @@
 
 A lower-bound row reads every segment's own list of cheapest joins in: [M, depth] gathers,
 though a list sorted by join cost can stop at the first join that, even from the cheapest
-source, cannot lower what the row holds (about half of them on real capture). numba
-(installed with librosa) compiles that loop once into its on-disk cache; loading numba costs
-about 0.6 s in a new process, so the first layer relaxer of a process starts loading it on a
-thread of its own (``load_in_background``) and rows are read whole by numpy until it is
-there. Both give the same row to the bit: the loop skips only joins that cannot win.
+source, cannot lower what the row holds (about half of them on real capture, so a row takes
+half the time; on libraries whose costs spread widely, nearly all, and it gains a fifth).
+numba (installed with librosa) compiles that loop once into its on-disk cache, but loading
+numba takes about 0.6 s of a new process, more than a one-off ``choreo generate`` gains: so
+a long-lived process asks for it (the studio at launch, ``load_in_background``), and until it
+is loaded rows are read whole by numpy. Both give the same row to the bit: the loop skips
+only joins that cannot win.
 """
 from __future__ import annotations
 

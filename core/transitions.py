@@ -657,8 +657,6 @@ class LayerRelaxer:
         cheapest successors are read again, a few per target)."""
         if self._second is None:
             self._second = DeepJoins(self.graph, self.graph.pred.shape[1], self.beta)
-            if not self._second.complete:  # its lower rows are read by the compiled loop once loaded
-                kernels.load_in_background()
         return self._second
 
     @property

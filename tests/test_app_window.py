@@ -16,6 +16,22 @@ def test_opens_on_the_demo_ready_to_play(window):
     assert "audio" in window.audio_label.text()
 
 
+def test_once_its_window_is_up_the_studio_loads_the_layer_steps_compiled_loop(demo_library, qtbot, monkeypatch):
+    from app.main import make_project
+    from app.window import MainWindow
+    from core import kernels
+    kernels.wait_until_loaded()  # whatever loaded it before this test, then as a new process finds it
+    monkeypatch.setattr(kernels, "_loading", None)
+    monkeypatch.setattr(kernels, "_least_sorted", None)
+    w = MainWindow(make_project(None))
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitUntil(lambda: kernels._loading is not None, timeout=5000)
+    assert kernels.wait_until_loaded()
+    qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    w.undo.setClean()
+
+
 def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp_path):
     w = window
     w.select_bar(2)
