@@ -19,11 +19,13 @@ from typing import Callable
 import numpy as np
 
 log = logging.getLogger("choreo")
-_least_sorted: Callable | None = None  # the compiled loop, once loaded
+# the compiled loops, once loaded
+_least_sorted: Callable | None = None
+_pushed: Callable | None = None
 _loading: threading.Thread | None = None
 
 
-def _compile() -> Callable:
+def _compile() -> tuple[Callable, Callable]:
     import numba
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
@@ -39,15 +41,45 @@ def _compile() -> Callable:
                     low = v
             row[b] = low
 
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def pushed(cost, sources, succ, succ_weight, within, needed, complete):
+        M, D = len(cost), succ.shape[1]
+        best = np.full(M, np.inf, np.float32)
+        floor = np.float32(np.inf)
+        for a in sources:
+            c = cost[a]
+            for j in range(D):
+                v = succ_weight[a, j] + c
+                if v < best[succ[a, j]]:
+                    best[succ[a, j]] = v
+            if D and not complete and succ_weight[a, D - 1] + c < floor:
+                floor = succ_weight[a, D - 1] + c
+        if floor > within.max():  # only the listed joins' targets can be under their limits
+            for a in sources:
+                for j in range(D):
+                    b = succ[a, j]
+                    if best[b] > within[b] or (len(needed) and not needed[b]):
+                        best[b] = np.inf
+            return best, np.empty(0, np.intp)
+        open_ = np.zeros(M, np.bool_)
+        for b in range(M):
+            if min(best[b], floor) <= within[b] and (not len(needed) or needed[b]):
+                open_[b] = best[b] > floor
+            else:
+                best[b] = np.inf
+        return best, np.flatnonzero(open_)
+
     probe = np.zeros(1, np.float32)
     least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
-    return least_sorted
+    for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
+        pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
+    return least_sorted, pushed
 
 
 def _load() -> None:
-    global _least_sorted
+    global _least_sorted, _pushed
     try:
-        _least_sorted = _compile()
+        _least_sorted, _pushed = _compile()
     except Exception as error:  # numba missing or broken: numpy reads every row whole
         log.info("the compiled layer-step loops are not available (%s); numpy reads the rows", error)
 
@@ -82,3 +114,22 @@ def least_per_sorted_row(cost: np.ndarray, least_cost: np.float32, src: np.ndarr
         return False
     loop(cost, least_cost, src, weight, row, r0, r1)
     return True
+
+
+def pushed_row(cost: np.ndarray, sources: np.ndarray, succ: np.ndarray, succ_weight: np.ndarray,
+               within: np.ndarray, needed: np.ndarray | None, complete: bool):
+    """The first stage of a bounded layer step read forward from its few finite sources, as
+    ``LayerRelaxer._pushed`` computes it: (row [M], the targets left open), or None until the
+    compiled loop is loaded.
+
+    cost, within [M] float32, sources [S] intp, succ [M, D] int32 and succ_weight [M, D] float32
+    (each segment's successor list), needed [M] bool or None, complete: whether the lists hold
+    every join.
+    """
+    loop = _pushed
+    if loop is None:
+        return None
+    return loop(cost, sources, succ, succ_weight, within, _NOT_NEEDED if needed is None else needed, complete)
+
+
+_NOT_NEEDED = np.zeros(0, np.bool_)  # "every target needed", in the loop's types

@@ -745,12 +745,17 @@ class LayerRelaxer:
         and the B left open (the later stages read their own lists).
         """
         g = self.graph
+        self.work += WORK_PER_BOUNDED_STEP + WORK_PER_PUSHED_JOIN * len(sources) * g.succ.shape[1]
+        # the same in one compiled loop where loaded (``core.kernels``): the numpy calls below cost
+        # a step of a real-capture search about 20 us more
+        pushed = kernels.pushed_row(cost, sources, g.succ, self.second.succ_weight, within, needed, g.complete)
+        if pushed is not None:
+            return pushed
         value = self.second.succ_weight[sources]  # [S, deep], a copy
         value += cost[sources, None]
         succ = g.succ[sources].ravel()
         best = np.full(len(cost), np.inf, np.float32)
         np.minimum.at(best, succ, value.ravel())
-        self.work += WORK_PER_BOUNDED_STEP + WORK_PER_PUSHED_JOIN * value.size
         # no join A leaves out is cheaper than its deepest listed one
         floor = float(value[:, -1].min()) if len(sources) and not g.complete else np.inf
         if floor > within.max():

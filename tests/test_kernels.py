@@ -53,3 +53,46 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
     assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
                                             np.ones((2, 2), np.float32), row, 0, 2)
     assert (row == 0).all()
+
+
+def pushed_by_definition(cost, sources, succ, succ_weight, within, needed, complete):
+    """The row and open targets of a bounded step pushed from ``sources``, target by target."""
+    M = len(cost)
+    listed = np.full(M, np.inf, np.float32)
+    for a in sources:
+        for b, w in zip(succ[a], succ_weight[a]):
+            listed[b] = min(listed[b], cost[a] + w)
+    floor = np.inf if complete else min(cost[a] + succ_weight[a, -1] for a in sources)
+    usable = np.ones(M, bool) if needed is None else needed
+    if floor > within.max():  # nothing unlisted can be under a limit
+        keep = (listed <= within) & usable
+        return np.where(keep, listed, np.inf), np.zeros(0, int)
+    keep = (np.minimum(listed, floor) <= within) & usable
+    return np.where(keep, listed, np.inf), np.flatnonzero(keep & (listed > floor))
+
+
+@pytest.mark.parametrize("complete", [False, True])
+@pytest.mark.parametrize("needed", [False, True])
+@pytest.mark.parametrize("limits", ["under the unlisted floor", "around the listed joins"])
+def test_a_step_pushed_from_few_sources_gives_their_listed_least_under_its_limits(loaded, limits, needed, complete):
+    """Eight sources whose successor lists share most targets (so many joins land on one target):
+    the least listed join into each target kept where it is at most its limit (and needed), the
+    targets an unlisted join could still reach under it left open."""
+    rng = np.random.default_rng(len(limits) + 2 * needed + 4 * complete)
+    M, D = 60, 12
+    cost = np.full(M, np.inf, np.float32)
+    sources = np.sort(rng.choice(M, 8, replace=False))
+    cost[sources] = rng.random(8, dtype=np.float32)
+    succ = rng.integers(0, 20, (M, D)).astype(np.int32)
+    succ_weight = np.sort(rng.random((M, D), dtype=np.float32), axis=1)
+    floor = min(cost[a] + succ_weight[a, -1] for a in sources)
+    if limits == "under the unlisted floor":
+        within = (rng.random(M) * floor).astype(np.float32)
+    else:
+        within = (rng.random(M) * 1.5).astype(np.float32)
+    usable = rng.random(M) < 0.7 if needed else None
+    best, open_ = kernels.pushed_row(cost, sources, succ, succ_weight, within, usable, complete)
+    want, want_open = pushed_by_definition(cost, sources, succ, succ_weight, within, usable, complete)
+    np.testing.assert_array_equal(best, want)
+    np.testing.assert_array_equal(open_, want_open)
+    assert np.isfinite(best).any() and (len(open_) > 0) == (limits != "under the unlisted floor" and not complete)

@@ -12,6 +12,16 @@ from core.transitions import LayerRelaxer, build_graph, cached_graph, graph_from
 from resources.synthetic_library import random_library
 
 
+@pytest.fixture(params=["compiled", "numpy"])
+def loops(request, monkeypatch):
+    """The layer steps with the compiled loops loaded (``core.kernels``), or before they are."""
+    if request.param == "compiled":
+        assert kernels.wait_until_loaded()
+    else:
+        monkeypatch.setattr(kernels, "_least_sorted", None)
+        monkeypatch.setattr(kernels, "_pushed", None)
+
+
 def dense(f):
     C = connect_cost_matrix(f.exit_dir, f.exit_rate, f.entry_dir, f.entry_rate)
     np.fill_diagonal(C, np.inf)
@@ -136,8 +146,9 @@ def test_the_bound_proves_most_steps_when_joins_are_sharp():
     assert relaxer.fallbacks < 0.05 * 500
 
 
+@pytest.mark.parametrize("needed", [False, True])  # or only the segments the next bar can use
 @pytest.mark.parametrize("sources", [250, 12])  # every segment reached, or a bounded run's few
-def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above(sources):
+def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above(sources, needed, loops):
     f = random_library(250, seed=3).features
     relaxer = LayerRelaxer(build_graph(f, k=3, deep=6), beta=0.5)
     rng = np.random.default_rng(4)
@@ -147,15 +158,18 @@ def test_a_step_within_limits_is_exact_at_or_under_them_and_inf_only_above(sourc
     assert (sources * 6 <= len(relaxer.first.src)) == (sources < 250)
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
     within = (exact + rng.normal(0, 0.05, 250)).astype(np.float32)  # half the limits just under the minimum
-    best = relaxer.relax(cost, within=within)
+    usable = rng.random(250) < 0.7 if needed else np.ones(250, bool)
+    best = relaxer.relax(cost, usable if needed else None, within=within)
     finite = np.isfinite(best)
     np.testing.assert_allclose(best[finite], exact[finite], rtol=1e-6)  # what it gives is exact
-    assert finite[exact <= within * (1 - 1e-6)].all()  # and it gives all it must
-    assert 0.3 < finite.mean() < 0.8
+    assert finite[(exact <= within * (1 - 1e-6)) & usable].all()  # and it gives all it must
+    assert not finite[~usable].any()
+    assert 0.3 * usable.mean() < finite.mean() < 0.8
     assert relaxer.exact_pairs > 0  # the short lists leave joins to compute: the exact fall-back ran
 
 
-def test_a_step_whose_limits_are_all_under_the_sources_unlisted_joins_reads_only_their_lists():
+@pytest.mark.parametrize("needed", [False, True])
+def test_a_step_whose_limits_are_all_under_the_sources_unlisted_joins_reads_only_their_lists(needed, loops):
     """No join a source leaves out of its list is cheaper than its deepest listed one: when every
     limit is under the least of those (most steps of a bounded repetition search), the row is the
     listed joins' least at or under its limit and inf elsewhere, with no later stage."""
@@ -169,11 +183,12 @@ def test_a_step_whose_limits_are_all_under_the_sources_unlisted_joins_reads_only
     unlisted_floor = np.min(cost[sources] + (0.5 * graph.succ_cost[sources, -1]).astype(np.float32))
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
     within = np.minimum(exact + rng.normal(0, 0.02, 250), np.nextafter(unlisted_floor, -np.inf)).astype(np.float32)
-    best = relaxer.relax(cost, within=within)
+    usable = rng.random(250) < 0.7 if needed else np.ones(250, bool)
+    best = relaxer.relax(cost, usable if needed else None, within=within)
     finite = np.isfinite(best)
     np.testing.assert_allclose(best[finite], exact[finite], rtol=1e-6)
-    np.testing.assert_array_equal(finite, exact <= within)
-    assert finite.sum() >= 5 and relaxer.deep == 0 and relaxer.exact_pairs == 0
+    np.testing.assert_array_equal(finite, (exact <= within) & usable)
+    assert finite.sum() >= 4 and relaxer.deep == 0 and relaxer.exact_pairs == 0
 
 def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
     from core.transitions import ExactJoinsDeferred
@@ -206,18 +221,13 @@ def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monke
     assert relaxer.lower_rows == 1
 
 
-@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("leading", ["few", "many"])
-def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, compiled, monkeypatch):
+def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, loops):
     """The least over every listed join into B (its own deep list and each A listing B) and the
     bound over the joins neither end lists, as reading every listed join gives it, whether the own
-    lists are read by the compiled loop (``core.kernels``) or, before it is loaded, whole. From a
-    row a few segments lead, only their extra joins are read; where many sources can lower some B
-    (its own predecessors all dear, the cheap sources those whose own lists end highest), every one."""
-    if compiled:
-        assert kernels.wait_until_loaded()
-    else:
-        monkeypatch.setattr(kernels, "_least_sorted", None)
+    lists are read by the compiled loop or, before it is loaded, whole. From a row a few segments
+    lead, only their extra joins are read; where many sources can lower some B (its own
+    predecessors all dear, the cheap sources those whose own lists end highest), every one."""
     f = random_library(300, seed=8).features
     graph = build_graph(f, k=4, deep=8)
     relaxer = LayerRelaxer(graph, beta=0.5)
