@@ -142,7 +142,6 @@ class MainWindow(QMainWindow):
         self.project.subscribe(self.on_project_changed)
         self.timeline.setFocus()
         self.load_document()
-        QTimer.singleShot(0, kernels.load_in_background)  # the layer steps' compiled loop, once the window is up
 
     # -- building -------------------------------------------------------------------------------------
     def _action(self, menu, text, slot, shortcut=None, tip=None) -> QAction:
@@ -286,6 +285,8 @@ class MainWindow(QMainWindow):
             self.show_song(fit=True)
             self.project.set_plan(plan, dance)
             self.ready = True
+            # the layer steps' compiled loop, once the studio is up (its 0.6 s held up the launch)
+            kernels.load_in_background()
             if self.generate_again:  # asked for while the document loaded
                 self.generate_again = False
                 self.generate()

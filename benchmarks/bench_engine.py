@@ -13,7 +13,7 @@ cut at 24 tempi (mirrored); and last, at 500 segments, scipy's Dijkstra on the
 explicit bar-layered graph for the same costs. Before and after, the machine's pace
 (``machine_pace_ms``: one fixed layer row), and the share of CPU time the virtual machine's
 host took meanwhile (``stolen_share``): figures from different hours compare only with both.
-The fills run as in the studio, which loads the layer steps' compiled loop at launch
+The fills run as in the studio, which loads the layer steps' compiled loop once it is up
 (``core.kernels``; its load time is printed).
 """
 from __future__ import annotations
@@ -247,7 +247,7 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     counters = cpu_counters()
     out: dict = {"machine_pace_ms_before": machine_pace_ms(), "fill": [], "dijkstra_check": None,
                  "feedback_round_s": {}}
-    t0 = time.perf_counter()  # the fills as the studio runs them: it loads the compiled loop at launch
+    t0 = time.perf_counter()  # the fills as the studio runs them: it loads the compiled loop once it is up
     out["compiled_loop_loaded"] = kernels.wait_until_loaded()
     out["compiled_loop_load_s"] = round(time.perf_counter() - t0, 3)
     sizes = sizes or ((500, 2000) if quick else (500, 2000, 20000))

@@ -128,7 +128,7 @@ def main() -> None:
     quick = "--quick" in sys.argv
     from core import kernels
     from resources.demo import demo_library_path
-    kernels.wait_until_loaded()  # as the studio loads it at launch
+    kernels.wait_until_loaded()  # as the studio loads it once it is up
     demo = load_library(demo_library_path())
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -34,7 +34,7 @@ def main() -> None:
     cycles = int(sys.argv[sys.argv.index("--cycles") + 1]) if "--cycles" in sys.argv else 10_000
     from core import kernels
     from resources.demo import demo_library_path, demo_song
-    kernels.wait_until_loaded()  # as the studio loads it at launch
+    kernels.wait_until_loaded()  # as the studio loads it once it is up
     p = Project(song_path=str(demo_song()))
     if "--dances" in sys.argv:
         p._library = dance_library(int(sys.argv[sys.argv.index("--dances") + 1]))

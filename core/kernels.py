@@ -1,14 +1,16 @@
-"""Compiled loops for layer-step rows where a loop can stop reading and numpy cannot.
+"""Compiled loops for the layer steps where a loop does better than numpy.
 
-A lower-bound row reads every segment's own list of cheapest joins in: [M, depth] gathers,
-though a list sorted by join cost can stop at the first join that, even from the cheapest
-source, cannot lower what the row holds (about half of them on real capture, so a row takes
-half the time; on libraries whose costs spread widely, nearly all, and it gains a fifth).
-numba (installed with librosa) compiles that loop once into its on-disk cache, but loading
-numba takes about 0.6 s of a new process, more than a one-off ``choreo generate`` gains: so
-a long-lived process asks for it (the studio at launch, ``load_in_background``), and until it
-is loaded rows are read whole by numpy. Both give the same row to the bit: the loop skips
-only joins that cannot win.
+- ``least_per_sorted_row``: a lower-bound row reads every segment's own list of cheapest joins
+  in ([M, depth] gathers), though a list sorted by join cost can stop at the first join that,
+  even from the cheapest source, cannot lower what the row holds (about half of them on real
+  capture, so a row takes half the time; where costs spread widely, nearly all: a fifth less).
+- ``pushed_row``: a bounded step from a few sources (most steps of the repetition search) in
+  one call, not a dozen numpy calls of a few microseconds each.
+
+numba (installed with librosa) compiles them once into its on-disk cache, but loading numba
+takes about 0.6 s of a new process, more than a one-off ``choreo generate`` gains: so a
+long-lived process asks for them (the studio once it is up, ``load_in_background``), and until
+they are loaded the numpy code of ``core.transitions`` runs. Both give the same rows to the bit.
 """
 from __future__ import annotations
 

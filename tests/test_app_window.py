@@ -16,7 +16,7 @@ def test_opens_on_the_demo_ready_to_play(window):
     assert "audio" in window.audio_label.text()
 
 
-def test_once_its_window_is_up_the_studio_loads_the_layer_steps_compiled_loop(demo_library, qtbot, monkeypatch):
+def test_once_the_first_dance_is_made_the_studio_loads_the_layer_steps_compiled_loop(demo_library, qtbot, monkeypatch):
     from app.main import make_project
     from app.window import MainWindow
     from core import kernels
@@ -26,9 +26,9 @@ def test_once_its_window_is_up_the_studio_loads_the_layer_steps_compiled_loop(de
     w = MainWindow(make_project(None))
     qtbot.addWidget(w)
     w.show()
-    qtbot.waitUntil(lambda: kernels._loading is not None, timeout=5000)
-    assert kernels.wait_until_loaded()
     qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    qtbot.waitUntil(lambda: kernels._loading is not None, timeout=10000)
+    assert kernels.wait_until_loaded()
     w.undo.setClean()
 
 
