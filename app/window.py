@@ -290,6 +290,8 @@ class MainWindow(QMainWindow):
             if self.generate_again:  # asked for while the document loaded
                 self.generate_again = False
                 self.generate()
+            else:  # the plan made or restored is the first generate's: its first pin change, too
+                self.prepare_edits(self.project.method_object(), self.project.request())
             self.status(f"Ready: {song.n_bars} bars at {song.grid.tempo:.1f} bpm, {len(project.library)} segments")
 
         self.load_progress.setValue(0)

@@ -508,7 +508,13 @@ class Filler:
         any one pin (or pinning a bar inside a run) next finds each new run's rows from its other
         end kept: exact, its optimum is one array minimum away; bounds only, its first move at
         least makes no chain of them (about 30 ms on a real-capture library of 2,250 segments).
+        A filler that has not solved yet (its plan restored from a file) solves ``pins`` first, as
+        the next generate would: that decides whether it bounds, and keeps the runs solved.
         Stops between rows once ``should_stop()``; whether all were made."""
+        if not self._solves:
+            if should_stop():
+                return False
+            self.solve(pins)
         if not self.bounds_pay():
             return True
         runs = [self._new_tables(*run, {}) for run in self._free_runs(pins) if run[1] - run[0] > 1]

@@ -505,7 +505,7 @@ def test_quitting_while_a_worker_generates_touches_no_deleted_widget(qtbot, demo
     w = MainWindow(make_project(None))
     w.show()
     w.activateWindow()
-    qtbot.waitUntil(lambda: w.ready and w.isActiveWindow(), timeout=60000)
+    qtbot.waitUntil(lambda: w.ready and w.isActiveWindow() and w.preparing is None, timeout=60000)
     project = w.project
     qtbot.keyClick(w.timeline, Qt.Key_G)  # Generate, in a worker
     assert w.busy
@@ -590,6 +590,22 @@ def test_the_quality_panel_shows_the_report_of_the_dance_on_screen(window, qtbot
     line = f"seam jump ratio: {report['seam_jump_ratio']:.3f}"
     qtbot.waitUntil(lambda: line in window.inspector.quality.text(), timeout=30000)
     assert window.positions is window.project.stitched().positions
+
+
+def test_a_document_opened_readies_its_method_for_the_first_pin_change(demo_library, qtbot, monkeypatch):
+    """The plan made as a document opens is a generate like any other: the method's idle work
+    (``prepare_edits``) follows it, with the document's request."""
+    from app.main import make_project
+    from app.window import MainWindow
+    from core.methods.authoring import Authoring
+    calls = []
+    monkeypatch.setattr(Authoring, "prepare_edits", lambda self, request, should_stop: calls.append(request))
+    w = MainWindow(make_project(None))
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitUntil(lambda: w.ready and len(calls) == 1 and w.preparing is None, timeout=60000)
+    assert calls[0].song is w.project.song and calls[0].pinned_bars() == {}
+    w.undo.setClean()
 
 
 def test_the_idle_work_after_a_generate_gives_way_to_the_next_one(window, qtbot, monkeypatch):

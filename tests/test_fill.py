@@ -358,6 +358,29 @@ def test_a_prepared_filler_changes_a_pin_with_no_layer_step(change):
     assert plans[0].total_cost == pytest.approx(fresh.solve({**pins, **change}).total_cost, rel=1e-6)
 
 
+def test_a_filler_prepared_before_any_solve_solves_its_pins_first():
+    """A plan restored from a file leaves its filler unsolved: preparing it solves the pins (the
+    next generate with them takes no layer step) and then keeps the bounds and rows of both ends,
+    so a moved pin takes no layer step either, at a fresh exact filler's cost."""
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    pins = {6: 40, 13: 90}
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    assert f.prepare(pins) and f.bounds_pay()
+    steps = layer_steps(f)
+    again, moved = f.solve(pins), f.solve({**pins, 6: 41})
+    assert layer_steps(f) == steps
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=False)
+    assert again.total_cost == pytest.approx(fresh.solve(pins).total_cost, rel=1e-6)
+    assert moved.total_cost == pytest.approx(fresh.solve({**pins, 6: 41}).total_cost, rel=1e-6)
+
+
+def test_a_filler_asked_to_stop_before_it_solved_prepares_nothing():
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    assert not f.prepare({6: 40}, should_stop=lambda: True)
+    assert layer_steps(f) == 0
+
+
 def kept_rows(filler):
     return sum(len(rows) for store in (filler._forward, filler._backward) for rows in store.values())
 
