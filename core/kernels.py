@@ -118,6 +118,9 @@ def least_per_sorted_row(cost: np.ndarray, least_cost: np.float32, src: np.ndarr
     return True
 
 
+_NOT_NEEDED = np.zeros(0, np.bool_)  # "every target needed", in the loop's types
+
+
 def pushed_row(cost: np.ndarray, sources: np.ndarray, succ: np.ndarray, succ_weight: np.ndarray,
                within: np.ndarray, needed: np.ndarray | None, complete: bool):
     """The first stage of a bounded layer step read forward from its few finite sources, as
@@ -132,6 +135,3 @@ def pushed_row(cost: np.ndarray, sources: np.ndarray, succ: np.ndarray, succ_wei
     if loop is None:
         return None
     return loop(cost, sources, succ, succ_weight, within, _NOT_NEEDED if needed is None else needed, complete)
-
-
-_NOT_NEEDED = np.zeros(0, np.bool_)  # "every target needed", in the loop's types
