@@ -106,3 +106,14 @@ def window(qtbot, demo_library):
     w.undo.setClean()
     w.close()
     w.deleteLater()
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def loops(request, monkeypatch):
+    """The layer steps with the compiled loops loaded (``core.kernels``), or before they are."""
+    from core import kernels
+    if request.param == "compiled":
+        assert kernels.wait_until_loaded()
+    else:
+        monkeypatch.setattr(kernels, "_least_sorted", None)
+        monkeypatch.setattr(kernels, "_pushed", None)

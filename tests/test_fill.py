@@ -439,10 +439,10 @@ def test_widened_tables_keep_the_rows_made_before_the_bounding():
     assert float(full.through(19).min()) == pytest.approx(float(bounded.through(19).min()), rel=1e-6)
 
 
-def test_a_prepared_filler_on_real_capture_moves_a_pin_at_the_dense_programmes_cost(tmp_path, shared_bvh_dir):
+def test_a_prepared_filler_on_real_capture_moves_a_pin_at_the_dense_programmes_cost(tmp_path, shared_bvh_dir, loops):
     """The Perfume captures (mirrored: joins all about as good, so the filler bounds its runs):
     after ``prepare`` a moved pin makes no lower-bound row and takes no layer step, and the fill
-    costs what the dense programme finds with the pins."""
+    costs what the dense programme finds with the pins, with the compiled loops or without."""
     import shutil
     from core.connect import connect_cost_matrix
     from core.library import build_library

@@ -7,19 +7,9 @@ import pytest
 from core.connect import connect_cost_matrix, connect_cost_pairs
 from core.errors import Cancelled
 from core.fill import Filler, layered_shortest_path
-from core import kernels, transitions
+from core import transitions
 from core.transitions import LayerRelaxer, build_graph, cached_graph, graph_from_matrix, least_per_group
 from resources.synthetic_library import random_library
-
-
-@pytest.fixture(params=["compiled", "numpy"])
-def loops(request, monkeypatch):
-    """The layer steps with the compiled loops loaded (``core.kernels``), or before they are."""
-    if request.param == "compiled":
-        assert kernels.wait_until_loaded()
-    else:
-        monkeypatch.setattr(kernels, "_least_sorted", None)
-        monkeypatch.setattr(kernels, "_pushed", None)
 
 
 def dense(f):
