@@ -3,7 +3,7 @@ in the contact colour, a shadow on the ground, and a camera that frames a whole 
 import numpy as np
 import pytest
 
-from core.export.video import offscreen_context
+from core.export.video import offscreen_context, release_offscreen
 from core.motion.kinematics import joint_positions
 from core.render.renderer import (BONE_COLOR, CONTACT_COLOR, FOOT_COLOR, HEAD_COLOR, Camera, DanceRenderer,
                                   body_roles, frame_camera)
@@ -34,7 +34,7 @@ def drawn(demo_library):
         image = np.frombuffer(fbo.read(components=3), np.uint8).reshape(SIZE[1], SIZE[0], 3)[::-1]
         return image.astype(int), camera
     yield motion.skeleton, pose, draw
-    ctx.release()
+    release_offscreen(ctx)
 
 
 def colour_near(image, pixel, colour, radius=3) -> bool:

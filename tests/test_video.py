@@ -26,6 +26,27 @@ def test_frames_show_the_dancer_on_the_clear_colour(short_dance):
     assert len(cols) and 80 < cols.mean() < 240
 
 
+def current_egl_context():
+    import ctypes
+    egl = ctypes.CDLL("libEGL.so.1")
+    egl.eglGetCurrentContext.restype = ctypes.c_void_p
+    return egl.eglGetCurrentContext()
+
+
+@pytest.mark.parametrize("read", ["every frame", "one frame"])  # or stopped early, as a cancelled export
+def test_rendering_leaves_no_gl_context_current_on_its_thread(short_dance, read):
+    """moderngl's release leaves its destroyed EGL context current; a Qt window's GL context made
+    current on that thread afterwards fails, and the studio's viewport stays blank."""
+    frames = render_frames(short_dance, (64, 48), 30.0)
+    if read == "every frame":
+        assert len(list(frames)) == 45
+    else:
+        next(frames)
+        assert current_egl_context()
+        frames.close()
+    assert current_egl_context() is None
+
+
 def test_export_writes_every_frame_and_the_song(short_dance, write_click, tmp_path):
     out = tmp_path / "dance.mp4"
     export_video(short_dance, out, write_click(seconds=3.0), size=(320, 240), fps=30.0)

@@ -31,6 +31,23 @@ def offscreen_context():
         raise ChoreoError(f"no offscreen OpenGL context (EGL): {exc}") from None
 
 
+def release_offscreen(ctx) -> None:
+    """Release an ``offscreen_context`` and leave no context current on this thread: moderngl's
+    release leaves the destroyed EGL context current, and a Qt window's GL context made current on
+    the same thread afterwards fails ("Failed to make context current": a blank viewport)."""
+    import ctypes
+    ctx.release()
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError:  # the context came from elsewhere
+        return
+    egl.eglGetCurrentDisplay.restype = ctypes.c_void_p
+    egl.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+    display = egl.eglGetCurrentDisplay()
+    if display:
+        egl.eglMakeCurrent(display, None, None, None)
+
+
 def frame_count(duration: float, fps: float) -> int:
     """Frames of a video of ``duration`` s; the tolerance absorbs BVH frame times rounded to 7 digits."""
     return int(np.floor(duration * fps + 1e-3))
@@ -39,20 +56,22 @@ def frame_count(duration: float, fps: float) -> int:
 def render_frames(motion: Motion, size: tuple[int, int], fps: float, camera: str = "follow"):
     """Yield RGB frames [h, w, 3] uint8 of the dance at ``fps``."""
     ctx = offscreen_context()
-    fbo = ctx.simple_framebuffer(size, components=3)
-    fbo.use()
-    renderer = DanceRenderer(ctx, motion.skeleton)
-    times = np.arange(frame_count(motion.duration, fps)) / fps
-    positions = joint_positions(resample(motion, times))
-    contacts = contact_flags(motion.skeleton, positions, fps)
-    cam = renderer.default_camera(positions[:, 0])
-    for i, p in enumerate(positions):
-        if camera == "follow":
-            cam.target = renderer.default_camera(p[:1]).target
-        renderer.draw(p, cam, size, None if contacts is None else contacts[i])
-        frame = np.frombuffer(fbo.read(components=3), dtype=np.uint8).reshape(size[1], size[0], 3)
-        yield frame[::-1]
-    ctx.release()
+    try:  # released also when the caller stops early (a cancelled export)
+        fbo = ctx.simple_framebuffer(size, components=3)
+        fbo.use()
+        renderer = DanceRenderer(ctx, motion.skeleton)
+        times = np.arange(frame_count(motion.duration, fps)) / fps
+        positions = joint_positions(resample(motion, times))
+        contacts = contact_flags(motion.skeleton, positions, fps)
+        cam = renderer.default_camera(positions[:, 0])
+        for i, p in enumerate(positions):
+            if camera == "follow":
+                cam.target = renderer.default_camera(p[:1]).target
+            renderer.draw(p, cam, size, None if contacts is None else contacts[i])
+            frame = np.frombuffer(fbo.read(components=3), dtype=np.uint8).reshape(size[1], size[0], 3)
+            yield frame[::-1]
+    finally:
+        release_offscreen(ctx)
 
 
 def export_video(motion: Motion, out: str | os.PathLike, audio: str | os.PathLike | None = None,
