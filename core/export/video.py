@@ -39,7 +39,7 @@ def release_offscreen(ctx) -> None:
     ctx.release()
     try:
         egl = ctypes.CDLL("libEGL.so.1")
-    except OSError:  # the context came from elsewhere
+    except OSError:  # no EGL library by that name: nothing of it can be current
         return
     egl.eglGetCurrentDisplay.restype = ctypes.c_void_p
     egl.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
