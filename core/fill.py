@@ -179,13 +179,6 @@ class Filler:
     def n_bars(self) -> int:
         return len(self.bar_climax)
 
-    def _node(self, q: int, banned: dict[int, set[int]]) -> np.ndarray:
-        if q not in banned:
-            return self.node[q]
-        row = self.node[q].copy()
-        row[list(banned[q])] = np.inf
-        return row
-
     def pin_edge(self, side: str, m: int) -> np.ndarray:
         """beta C_connect [M] (float32, inf at m) out of pinned segment m ("out") or into it ("in")."""
         key = (side, m)
