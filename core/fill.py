@@ -497,10 +497,12 @@ class Filler:
 
     def prepare(self, pins: dict[int, int], should_stop=lambda: False) -> bool:
         """Idle time after a solve with ``pins``, for a bounded filler: make the lower-bound rows from
-        both ends of every run, then, within PREPARE_WORK, the exact rows from both ends. Moving
-        any one pin (or pinning a bar inside a run) next finds each new run's rows from its other
-        end kept: exact, its optimum is one array minimum away; bounds only, its first move at
-        least makes no chain of them (about 30 ms on a real-capture library of 2,250 segments).
+        both ends of every run, then, within PREPARE_WORK, the exact rows from both ends, then the
+        ends' lower-bound rows on past the pins beyond. Moving any one pin (or pinning a bar inside
+        a run) next finds each new run's rows from its other end kept: exact, its optimum is one
+        array minimum away; bounds only, its first move at least makes no chain of them (about
+        30 ms on a real-capture library of 2,250 segments); removing one finds the merged run's
+        bounds from both its ends.
         A filler that has not solved yet (its plan restored from a file) solves ``pins`` first, as
         the next generate would: that decides whether it bounds, and keeps the runs solved.
         Stops between rows once ``should_stop()``; whether all were made."""
@@ -516,8 +518,31 @@ class Filler:
         start = sum(r.work for r in relaxers)
         spent = lambda: sum(r.work for r in relaxers) - start > PREPARE_WORK
         done = all([tables.keep_exact_rows(self, lambda: should_stop() or spent()) for tables in runs]) and done
+        done = self._keep_bounds_past_pins(pins, should_stop) and done
         self._trim_rows()
         return done
+
+    def _keep_bounds_past_pins(self, pins: dict[int, int], should_stop) -> bool:
+        """Carry each run's end's lower-bound rows on past the pins beyond, to the song's first or
+        last bar (``prepare``, once the run's own are made): they hold for any run with that end,
+        so a removed pin finds the merged run's bounds made, not a chain of one row per bar of the
+        run it joins (a few dozen rows, 20-40 ms on a real-capture library of 2,250 segments).
+        Whether all were made before ``should_stop()``."""
+        for a, b, left, right in self._free_runs(pins):
+            for end, bars, step in ((("left", a, left), range(b, self.n_bars), self.relaxer),
+                                    (("right", b, right), range(a - 1, -1, -1), self.reverse_relaxer())):
+                kept = self._bounds.get(end)
+                for q in bars if kept is not None else ():
+                    before = q - 1 if end[0] == "left" else q + 1
+                    if q in kept.lower:
+                        continue
+                    if before not in kept.lower:  # the run's own chain is not made (a one-bar run)
+                        break
+                    if should_stop():
+                        return False
+                    row = kept.lower[before] + self.node[before]
+                    kept.lower[q] = step.lower(row)
+        return True
 
     def _trim_rows(self) -> None:
         """Drop the least recently used kept rows and bound rows beyond KEPT_ROWS_BYTES."""
@@ -923,19 +948,26 @@ class RunTables:
             bars = range(known - 1, i - 1, -1)  # rows of leave_at(p), each from bar p + 1
             exact, nodes = self.leave_at(known), [self.nodes[p + 1] for p in bars]
             here = self.forward(i)
-            kept = self.kept_bounds[1] if known == len(self.nodes) - 1 else None  # from the end's own row
+            own_row = known == len(self.nodes) - 1
+            kept = self.kept_bounds[1]
         else:
             step, rows, known = filler.relaxer, self.behind, self.forward_to
             bars = range(known + 1, i + 1)  # rows of arrive[p], each from bar p - 1
             exact, nodes = self.arrive[known], [self.nodes[p - 1] for p in bars]
             here = self.nodes[i] + self.leave_at(i)
-            kept = self.kept_bounds[0] if known == 0 else None
+            own_row = known == 0
+            kept = self.kept_bounds[0]
+        # the end's kept bounds are chained from its own row: read where the chain starts there, or
+        # where they reach every bar (looser than a chain from the exact row at ``known``, which
+        # costs a lower-bound row a bar; the listed rows are cheap, made from that row all the same)
+        if kept is not None and not own_row and not all(self.first + p in kept.lower for p in bars):
+            kept = None
         if not bars:  # the exact rows from the other end reach bar i: its optimum is known
             cost = float(np.min(here + (self.leave_at(i) if direction > 0 else self.arrive[i])))
         else:
             low = high = exact
             # the unbanned listed paths may pass a ban: banned tables read no kept listed rows
-            lower, listed = ({}, {}) if kept is None else (kept.lower, {} if self.banned else kept.listed)
+            lower, listed = ({}, {}) if kept is None else (kept.lower, {} if self.banned or not own_row else kept.listed)
             for p, node in zip(bars, nodes):
                 q = self.first + p
                 if q not in lower and q not in listed:
@@ -943,7 +975,7 @@ class RunTables:
                 else:
                     low = lower[q] if q in lower else step.lower(node + low)
                     high = listed[q] if q in listed else step.listed(node + high)
-                if kept is not None and not self.banned:
+                if kept is not None and own_row and not self.banned:
                     lower[q], listed[q] = low, high
                 rows[p] = low
             self.exact_bounds = (dict(self.ahead), dict(self.behind))

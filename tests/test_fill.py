@@ -776,3 +776,21 @@ def test_a_bounded_runs_ranked_path_is_costed_as_the_dance_plays_it(direction, m
     in_bar_order = path if direction > 0 else path[::-1]
     assert len(path) == K
     assert cost == pytest.approx(f.plan_of(in_bar_order).total_cost, rel=1e-6)
+
+
+@pytest.mark.parametrize("pins, removed", [({6: 40, 13: 90}, 6), ({6: 40, 13: 90}, 13), ({4: 7, 9: 40, 15: 90}, 9)],
+                         ids=["first pin", "last pin", "middle pin"])
+def test_a_prepared_filler_removes_a_pin_with_no_lower_bound_row(pins, removed):
+    """``prepare`` carries each run end's lower-bound rows on past the pins beyond: removing a pin
+    merges two runs, and the merged run finds its ends' bounds made through it (no chain of
+    lower-bound rows), at a fresh exact filler's cost."""
+    lib, climax, durations, flat, graph = flat_joins(300, 20, seed=5)
+    f = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0)
+    f.solve(pins)
+    assert f.bounds_pay() and f.prepare(pins)
+    rows = lower_rows(f)
+    left = {q: m for q, m in pins.items() if q != removed}
+    plan = f.solve(left)
+    assert lower_rows(f) == rows
+    fresh = Filler(lib, climax, durations, graph=graph, repeat_window=1, repeat_run=0, bounded=False)
+    assert plan.total_cost == pytest.approx(fresh.solve(left).total_cost, rel=1e-6)
