@@ -523,25 +523,31 @@ class Filler:
         return done
 
     def _keep_bounds_past_pins(self, pins: dict[int, int], should_stop) -> bool:
-        """Carry each run's end's lower-bound rows on past the pins beyond, to the song's first or
-        last bar (``prepare``, once the run's own are made): they hold for any run with that end,
-        so a removed pin finds the merged run's bounds made, not a chain of one row per bar of the
-        run it joins (a few dozen rows, 20-40 ms on a real-capture library of 2,250 segments).
-        Whether all were made before ``should_stop()``."""
+        """Chain the lower-bound rows of each run end whose exact rows reach through the run on past
+        the pins beyond, to the song's first or last bar (``prepare``, once the exact rows are
+        made): they hold for any run with that end and are what a bounded run would chain from
+        those rows, so a removed pin finds the merged run's bounds made, not a chain of one row per
+        bar of the run it joins (20-30 ms on a real-capture library of 2,250 segments). Whether all
+        were made before ``should_stop()``."""
         for a, b, left, right in self._free_runs(pins):
-            for end, bars, step in ((("left", a, left), range(b, self.n_bars), self.relaxer),
-                                    (("right", b, right), range(a - 1, -1, -1), self.reverse_relaxer())):
+            for end, exact, step in ((("left", a, left), self._forward.get((a, left)), self.relaxer),
+                                     (("right", b, right), self._backward.get((b, right)), self.reverse_relaxer())):
                 kept = self._bounds.get(end)
-                for q in bars if kept is not None else ():
-                    before = q - 1 if end[0] == "left" else q + 1
-                    if q in kept.lower:
-                        continue
-                    if before not in kept.lower:  # the run's own chain is not made (a one-bar run)
-                        break
-                    if should_stop():
-                        return False
-                    row = kept.lower[before] + self.node[before]
-                    kept.lower[q] = step.lower(row)
+                if kept is None or not exact or len(exact) < b - a:
+                    continue
+                if end[0] == "left":
+                    start = a + len(exact) - 1
+                    bars, before = range(start + 1, self.n_bars), -1
+                else:
+                    start = b - len(exact)
+                    bars, before = range(start - 1, -1, -1), 1
+                row = exact[-1]
+                for q in bars:
+                    if kept.start.get(q) != start or q not in kept.lower:
+                        if should_stop():
+                            return False
+                        kept.lower[q], kept.start[q] = step.lower(row + self.node[q + before]), start
+                    row = kept.lower[q]
         return True
 
     def _trim_rows(self) -> None:
@@ -670,13 +676,16 @@ class Filler:
 
 @dataclass
 class EndBounds:
-    """The bound rows made from one end of a run (its own row), by bar, kept by the filler for
-    later runs with that end: ``lower`` rows (lower bounds on the rest of the run toward that end,
-    under any threshold and ban) and ``listed`` rows (the least paths over the first lists, whose
-    cost is a bounded run's threshold; for unbanned nodes)."""
+    """The bound rows made from one end of a run, by bar, kept by the filler for later runs with
+    that end: ``lower`` rows (lower bounds on the rest of the run toward that end, under any
+    threshold and ban), chained from the end's own row or, where ``start`` says, from a later
+    exact row of that end (a tighter chain: ``Filler.prepare`` makes those on past the pins), and
+    ``listed`` rows (the least paths over the first lists from the end's own row, whose cost is a
+    bounded run's threshold; for unbanned nodes)."""
 
     lower: dict[int, np.ndarray] = field(default_factory=dict)
     listed: dict[int, np.ndarray] = field(default_factory=dict)
+    start: dict[int, int] = field(default_factory=dict)  # bar -> the bar of the exact row its chain starts from
 
 
 @dataclass
@@ -957,10 +966,11 @@ class RunTables:
             here = self.nodes[i] + self.leave_at(i)
             own_row = known == 0
             kept = self.kept_bounds[0]
-        # the end's kept bounds are chained from its own row: read where the chain starts there, or
-        # where they reach every bar (looser than a chain from the exact row at ``known``, which
-        # costs a lower-bound row a bar; the listed rows are cheap, made from that row all the same)
-        if kept is not None and not own_row and not all(self.first + p in kept.lower for p in bars):
+        # the end's kept bounds, where they are chained from the row at ``known`` (its own row, or
+        # from the end's exact rows on: ``Filler.prepare``); the listed rows are cheap, made from
+        # that row all the same
+        start = self.first + known
+        if kept is not None and not own_row and any(kept.start.get(self.first + p) != start for p in bars):
             kept = None
         if not bars:  # the exact rows from the other end reach bar i: its optimum is known
             cost = float(np.min(here + (self.leave_at(i) if direction > 0 else self.arrive[i])))
