@@ -717,8 +717,6 @@ class LayerRelaxer:
         bound = self.second.bound(cost, open_, None if within is None else sources)
         open_ = open_[best[open_] > bound] if within is None else self._within(best, bound, open_, within)
         if len(open_):
-            self.fallbacks += len(open_)
-            self.fallback_layers += 1
             work = self.work
             limit = best[open_] if within is None else np.minimum(best[open_], within[open_])
             try:
@@ -729,6 +727,8 @@ class LayerRelaxer:
                 raise ExactJoinsDeferred(best) from None
             finally:
                 self.exact_work += self.work - work
+            self.fallbacks += len(open_)  # a step that gave up computed no exact join: not counted
+            self.fallback_layers += 1
             if within is not None:
                 best[open_[best[open_] > within[open_]]] = np.inf
         return best
@@ -832,7 +832,26 @@ class LayerRelaxer:
         """The joins (A, B) into ``targets`` that the deep bound does not put above ``limit``
         [len(targets)]: cost[A] + max(floor_in(B), floor_out(A)) <= limit(B). Yields index
         arrays A, B and cost[A] + w(A, B) (exact), at most about PAIR_CHUNK candidates at a time;
-        raises ExactJoinsDeferred once the exact joins' work would pass ``defer_over``.
+        raises ExactJoinsDeferred, before computing any, where the exact joins' work would pass
+        ``defer_over`` (they are counted first: a step that gives up loses no exact join).
+        """
+        if defer_over is not None:
+            # candidates in chunks about twice what may be computed, so that a step from a uniform
+            # row (M^2 of them) gives up before it has built millions
+            chunk, found = int(np.clip(2 * defer_over / WORK_PER_PAIR, 1024, PAIR_CHUNK)), 0
+            for a, _ in self._candidates(cost, targets, limit, chunk):
+                found += len(a)
+                if WORK_PER_PAIR * found > defer_over:
+                    raise ExactJoinsDeferred
+        for a, b in self._candidates(cost, targets, limit, PAIR_CHUNK):
+            w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
+            w[a == b] = np.inf
+            self.exact_pairs += len(a)
+            self.work += WORK_PER_PAIR * len(a)
+            yield a, b, cost[a] + w
+
+    def _candidates(self, cost: np.ndarray, targets: np.ndarray, limit: np.ndarray, chunk: int):
+        """The joins ``_unexcluded`` computes, as index arrays A, B of about ``chunk`` at a time.
 
         An A with floor_out(A) <= floor_in(B) needs cost[A] <= limit(B) - floor_in(B), the others
         cost[A] + floor_out(A) <= limit(B): each a prefix of the sources sorted by that value,
@@ -844,10 +863,6 @@ class LayerRelaxer:
         reach = cost + s.floor_out
         # float32 rounding: the prefixes reach a hair further, and the exact test below decides
         generous = lambda v: np.where(np.isfinite(v), v + np.abs(v) * 1e-6 + 1e-30, v)
-        found = 0
-        # a deferring step reads candidates in chunks about twice what it may compute, so that it
-        # gives up before it has built millions of them (a step from a uniform row has M^2)
-        chunk = PAIR_CHUNK if defer_over is None else int(np.clip(2 * defer_over / WORK_PER_PAIR, 1024, PAIR_CHUNK))
         for value, threshold, own_floor in ((cost, limit - floor_in, False), (reach, limit, True)):
             order = sources[np.argsort(value[sources], kind="stable")]
             counts = np.searchsorted(value[order], generous(threshold), side="right")
@@ -863,12 +878,4 @@ class LayerRelaxer:
                 # each A once: from the first prefix where its floor is B's, from the second where it is its own
                 ok = (s.floor_out[a] > floor_in[ti]) == own_floor
                 ok &= cost[a] + np.maximum(floor_in[ti], s.floor_out[a]) <= limit[ti]
-                a, b = a[ok], targets[ti[ok]]
-                found += len(a)
-                if defer_over is not None and WORK_PER_PAIR * found > defer_over:
-                    raise ExactJoinsDeferred
-                w = (self.beta * self.graph.pair_costs(a, b)).astype(np.float32)
-                w[a == b] = np.inf
-                self.exact_pairs += len(a)
-                self.work += WORK_PER_PAIR * len(a)
-                yield a, b, cost[a] + w
+                yield a[ok], targets[ti[ok]]

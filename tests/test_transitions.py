@@ -194,6 +194,28 @@ def test_a_deferring_step_gives_up_only_where_exact_joins_would_dominate_it():
     np.testing.assert_allclose(sharp.relax(cost, defer=True), exact, rtol=1e-6)
 
 
+@pytest.mark.parametrize("chunk", [None, 64], ids=["one chunk", "chunks of 64"])
+def test_a_step_that_defers_its_exact_joins_computes_none_of_them(chunk, monkeypatch):
+    """The joins a step would compute exactly are counted before any is: a step that gives up has
+    computed none, read in one chunk of candidates or in many, and counts no layer with exact
+    joins; the same step not deferred computes them in those chunks, exactly."""
+    import core.transitions as transitions
+    from core.transitions import ExactJoinsDeferred
+    if chunk:
+        monkeypatch.setattr(transitions, "PAIR_CHUNK", chunk)
+    rng = np.random.default_rng(5)
+    flat = (1 + 0.01 * rng.random((300, 300))).astype(np.float32)
+    cost = rng.random(300).astype(np.float32)
+    relaxer = LayerRelaxer(graph_from_matrix(flat, k=4, deep=8), beta=0.5)
+    with pytest.raises(ExactJoinsDeferred):
+        relaxer.relax(cost, defer=True)
+    assert relaxer.exact_pairs == 0 and relaxer.fallback_layers == 0
+    joins = (0.5 * flat).astype(np.float32)
+    np.fill_diagonal(joins, np.inf)
+    np.testing.assert_allclose(relaxer.relax(cost), (cost[:, None] + joins).min(axis=0), rtol=1e-6)
+    assert relaxer.exact_pairs > 0 and relaxer.fallback_layers == 1
+
+
 @pytest.mark.parametrize("cores", [1, 2, 3])
 @pytest.mark.parametrize("together", [False, True])
 def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monkeypatch):
