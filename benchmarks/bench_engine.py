@@ -10,7 +10,9 @@ needed the exact fall-back, one feedback round, and the peak resident memory so
 far (sizes run in increasing order, so each line's peak is its own). Also, when
 ``../shared/data/bvh`` is there, a library of real motion: the Perfume dances
 cut at 24 tempi (mirrored); and last, at 500 segments, scipy's Dijkstra on the
-explicit bar-layered graph for the same costs. Before and after, the machine's pace
+explicit bar-layered graph for the same costs. On the real motion also the studio's
+editing: eleven pin changes in turn, each after the idle preparation (``studio_moves``).
+Before and after, the machine's pace
 (``machine_pace_ms``: one fixed layer row), and the share of CPU time the virtual machine's
 host took meanwhile (``stolen_share``): figures from different hours compare only with both.
 The fills run as in the studio, which loads the layer steps' compiled loop once it is up
@@ -243,6 +245,35 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
     return rows
 
 
+# pins of a 90-bar song in turn, as a user edits: the pin of bar 10 moved four times, the other
+# moved twice, both replaced by one, that moved, two new pins, one of those moved, all removed
+STUDIO_MOVES = [{10: 0, 45: 1}, {10: 2, 45: 1}, {10: 3, 45: 1}, {10: 4, 45: 1}, {10: 5, 45: 1}, {10: 5, 45: 6},
+                {10: 5, 45: 7}, {30: 8}, {30: 9}, {30: 9, 60: 10, 75: 11}, {30: 9, 60: 12, 75: 11}, {}]
+
+
+def studio_moves(lib: Library, bars: int = 90) -> dict:
+    """Seconds of each re-fill of STUDIO_MOVES after the first fill, each after the idle preparation
+    the studio makes after a generate (``Filler.prepare``), with and without the repetition rule:
+    their median and largest, and the plans' costs (the same from one code to another when both
+    searches end at the optimum)."""
+    graph = build_graph(lib.features)
+    climax = np.random.default_rng(bars).random(bars)
+    duration = float(np.median(lib.features.duration))
+    out = {}
+    for name, rule in (("with_rule", {}), ("without_rule", {"repeat_window": 1, "repeat_run": 0})):
+        filler = Filler(lib, climax, np.full(bars, duration), graph=graph, **rule)
+        seconds, costs = [], []
+        for pins in STUDIO_MOVES:
+            t, plan = timed(lambda: filler.solve(pins), repeat=1)
+            seconds.append(t)
+            costs.append(round(plan.total_cost, 4))
+            filler.prepare(pins)
+        moves = seconds[1:]
+        out[name] = {"median_s": round(float(np.median(moves)), 4), "max_s": round(max(moves), 4),
+                     "each_s": [round(t, 4) for t in moves], "costs": costs[1:]}
+    return out
+
+
 def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     counters = cpu_counters()
     out: dict = {"machine_pace_ms_before": machine_pace_ms(), "fill": [], "dijkstra_check": None,
@@ -258,6 +289,7 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     real = real_motion_library()
     if real is not None:
         out["fill"] += fill_figures(real, (90,), "real motion (Perfume, 24 cuts, mirrored)")
+        out["studio_moves_after_idle_preparation"] = studio_moves(real)
     out["peak_rss_mb"] = peak_rss_mb()
     out["repetition_rule_gap"] = repetition_gap(cases=4 if quick else 12)
     # last: the explicit graph holds every bar x segment x segment edge (over 1 GB at 500 segments)
