@@ -527,7 +527,7 @@ class Filler:
         the pins beyond, to the song's first or last bar (``prepare``, once the exact rows are
         made): they hold for any run with that end and are what a bounded run would chain from
         those rows, so a removed pin finds the merged run's bounds made, not a chain of one row per
-        bar of the run it joins (20-30 ms on a real-capture library of 2,250 segments). Whether all
+        bar of the run it joins (about 15 ms on a real-capture library of 2,250 segments). Whether all
         were made before ``should_stop()``."""
         for a, b, left, right in self._free_runs(pins):
             for end, exact, step in ((("left", a, left), self._forward.get((a, left)), self.relaxer),
