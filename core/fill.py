@@ -208,7 +208,7 @@ class Filler:
             # bounds are kept: toward the end whose bounds reach further, at first toward the
             # song's end or start when the run reaches one (the end no pin change moves), else
             # toward the pin kept through more solves (the one the user is not changing)
-            left_bounds, right_bounds = (len(kept.lower) for kept in tables.kept_bounds)
+            left_bounds, right_bounds = (sum(a <= q < b for q in kept.lower) for kept in tables.kept_bounds)
             reach = right_bounds - left_bounds
             if reach == 0 and right is None:
                 reach = 1
