@@ -439,10 +439,13 @@ def test_widened_tables_keep_the_rows_made_before_the_bounding():
     assert float(full.through(19).min()) == pytest.approx(float(bounded.through(19).min()), rel=1e-6)
 
 
-def test_a_prepared_filler_on_real_capture_moves_a_pin_at_the_dense_programmes_cost(tmp_path, shared_bvh_dir, loops):
+@pytest.mark.parametrize("change", ["moved", "removed"])
+def test_a_prepared_filler_on_real_capture_changes_a_pin_at_the_dense_programmes_cost(tmp_path, shared_bvh_dir, loops,
+                                                                                       change):
     """The Perfume captures (mirrored: joins all about as good, so the filler bounds its runs):
-    after ``prepare`` a moved pin makes no lower-bound row and takes no layer step, and the fill
-    costs what the dense programme finds with the pins, with the compiled loops or without."""
+    after ``prepare`` a moved pin makes no lower-bound row and takes no layer step, a removed one
+    makes no lower-bound row, and the fill costs what the dense programme finds with the pins,
+    with the compiled loops or without."""
     import shutil
     from core.connect import connect_cost_matrix
     from core.library import build_library
@@ -455,14 +458,15 @@ def test_a_prepared_filler_on_real_capture_moves_a_pin_at_the_dense_programmes_c
     f = Filler(lib, climax, np.full(K, d), graph=build_graph(lib.features, k=4, deep=8), repeat_window=1,
                repeat_run=0)
     fitting = np.flatnonzero(np.isfinite(f.node[6]) & np.isfinite(f.node[15]))
-    pins, moved = {6: int(fitting[0]), 15: int(fitting[1])}, {6: int(fitting[2])}
+    pins = {6: int(fitting[0]), 15: int(fitting[1])}
+    changed = {**pins, 6: int(fitting[2])} if change == "moved" else {15: pins[15]}
     f.solve(pins)
     assert f.bounds_pay() and f.prepare(pins)
     rows, steps = lower_rows(f), layer_steps(f)
-    plan = f.solve({**pins, **moved})
-    assert lower_rows(f) == rows and layer_steps(f) == steps
+    plan = f.solve(changed)
+    assert lower_rows(f) == rows and (change == "removed" or layer_steps(f) == steps)
     node = f.node.copy()
-    for q, m in {**pins, **moved}.items():
+    for q, m in changed.items():
         node[q] = np.where(np.arange(len(lib)) == m, node[q, m], np.inf)
     joins = connect_cost_matrix(lib.features.exit_dir, lib.features.exit_rate, lib.features.entry_dir,
                                 lib.features.entry_rate)
