@@ -103,6 +103,11 @@ def wait_until_loaded() -> bool:
     return _least_sorted is not None
 
 
+def loaded() -> bool:
+    """Whether the compiled loops are loaded (so far: a loading thread may still be at it)."""
+    return _least_sorted is not None
+
+
 def least_per_sorted_row(cost: np.ndarray, least_cost: np.float32, src: np.ndarray, weight: np.ndarray,
                          row: np.ndarray, r0: int, r1: int) -> bool:
     """row[b] = min(row[b], min over j of cost[src[b, j]] + weight[b, j]) for the rows b in [r0, r1),

@@ -65,6 +65,9 @@ WORK_PER_PUSHED_JOIN = 3
 # a layer stage reading more listed joins than this reads them on every core (smaller gathers ran
 # slower split over two threads: they are bound by the memory both cores share)
 PARALLEL_JOINS = 1 << 21
+# the compiled loop of a lower-bound row computes rather than waits on memory, so it gains on two
+# cores from far fewer joins: past a thread's hand-off (about 60 us here, some 100,000 joins of it)
+PARALLEL_SORTED_JOINS = 1 << 18
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
 _step_pool: ThreadPoolExecutor | None = None
@@ -123,6 +126,7 @@ def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhi
     """
     out = None if start is None else np.array(start, np.float32)
     least = None if start is None else np.float32(np.min(cost))
+    parallel = PARALLEL_SORTED_JOINS if out is not None and kernels.loaded() else PARALLEL_JOINS
 
     def part(r0: int, r1: int) -> np.ndarray:
         if out is not None and kernels.least_per_sorted_row(cost, least, src, weight, out, r0, r1):
@@ -130,7 +134,7 @@ def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhi
         rows = np.min(np.take(cost, src[r0:r1]) + weight[r0:r1], axis=1, initial=np.inf)
         return rows if out is None else np.minimum(rows, out[r0:r1], out=rows)
 
-    if src.size < PARALLEL_JOINS or CORES == 1:
+    if src.size < parallel or CORES == 1:
         rows = part(0, len(src))
         return rows if meanwhile is None else (rows, meanwhile())
     # every core the same share of the work: this thread's rows less the call's joins

@@ -222,6 +222,7 @@ def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monke
     """Each alone, or both at once (``bracket``: the listed row read while other cores read the
     deep lists, as a bounded run makes them)."""
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)  # the deep lists read on every core
+    monkeypatch.setattr(transitions, "PARALLEL_SORTED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
     f = random_library(300, seed=8).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
@@ -233,13 +234,18 @@ def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monke
     assert relaxer.lower_rows == 1
 
 
+@pytest.mark.parametrize("cores", [1, 2, 3])
 @pytest.mark.parametrize("leading", ["few", "many"])
-def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, loops):
+def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, loops, cores, monkeypatch):
     """The least over every listed join into B (its own deep list and each A listing B) and the
     bound over the joins neither end lists, as reading every listed join gives it, whether the own
-    lists are read by the compiled loop or, before it is loaded, whole. From a row a few segments
-    lead, only their extra joins are read; where many sources can lower some B (its own
-    predecessors all dear, the cheap sources those whose own lists end highest), every one."""
+    lists are read by the compiled loop or, before it is loaded, whole, on one core or split over
+    several. From a row a few segments lead, only their extra joins are read; where many sources
+    can lower some B (its own predecessors all dear, the cheap sources those whose own lists end
+    highest), every one."""
+    monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
+    monkeypatch.setattr(transitions, "PARALLEL_SORTED_JOINS", 1)
+    monkeypatch.setattr(transitions, "CORES", cores)
     f = random_library(300, seed=8).features
     graph = build_graph(f, k=4, deep=8)
     relaxer = LayerRelaxer(graph, beta=0.5)
