@@ -4,6 +4,8 @@
   in ([M, depth] gathers), though a list sorted by join cost can stop at the first join that,
   even from the cheapest source, cannot lower what the row holds (about half of them on real
   capture, so a row takes half the time; where costs spread widely, nearly all: a fifth less).
+- ``least_per_group_rows``: a layer step's first stage (every segment's listed joins in, grouped
+  by segment) read in one pass, not gathered into a temporary and reduced (a third faster).
 - ``pushed_row``: a bounded step from a few sources (most steps of the repetition search) in
   one call, not a dozen numpy calls of a few microseconds each.
 
@@ -23,11 +25,12 @@ import numpy as np
 log = logging.getLogger("choreo")
 # the compiled loops, once loaded
 _least_sorted: Callable | None = None
+_least_grouped: Callable | None = None
 _pushed: Callable | None = None
 _loading: threading.Thread | None = None
 
 
-def _compile() -> tuple[Callable, Callable]:
+def _compile() -> tuple[Callable, Callable, Callable]:
     import numba
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
@@ -42,6 +45,17 @@ def _compile() -> tuple[Callable, Callable]:
                 if v < low:
                     low = v
             row[b] = low
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def least_grouped(cost, src, weight, starts, row, g0, g1):
+        n, G = len(src), len(starts)
+        for g in range(g0, g1):
+            low = np.float32(np.inf)
+            for e in range(starts[g], starts[g + 1] if g + 1 < G else n):
+                v = cost[src[e]] + weight[e]
+                if v < low:
+                    low = v
+            row[g] = low
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def pushed(cost, sources, succ, succ_weight, within, needed, complete):
@@ -73,15 +87,16 @@ def _compile() -> tuple[Callable, Callable]:
 
     probe = np.zeros(1, np.float32)
     least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
+    least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, pushed
+    return least_sorted, least_grouped, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _pushed
+    global _least_sorted, _least_grouped, _pushed
     try:
-        _least_sorted, _pushed = _compile()
+        _least_sorted, _least_grouped, _pushed = _compile()
     except Exception as error:  # numba missing or broken: numpy reads every row whole
         log.info("the compiled layer-step loops are not available (%s); numpy reads the rows", error)
 
@@ -120,6 +135,21 @@ def least_per_sorted_row(cost: np.ndarray, least_cost: np.float32, src: np.ndarr
     if loop is None:
         return False
     loop(cost, least_cost, src, weight, row, r0, r1)
+    return True
+
+
+def least_per_group_rows(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, starts: np.ndarray,
+                         row: np.ndarray, g0: int, g1: int) -> bool:
+    """row[g] = min over the joins e of group g of cost[src[e]] + weight[e], for the groups g in
+    [g0, g1), in place: groups are consecutive runs of src from ``starts`` [G] (the last to the
+    end of src), none empty; False, the row untouched, until the compiled loop is loaded.
+
+    cost [M] float32, src [n] intp, weight [n] float32, starts [G] intp, row [G] float32.
+    """
+    loop = _least_grouped
+    if loop is None:
+        return False
+    loop(cost, src, weight, starts, row, g0, g1)
     return True
 
 

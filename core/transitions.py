@@ -65,9 +65,9 @@ WORK_PER_PUSHED_JOIN = 3
 # a layer stage reading more listed joins than this reads them on every core (smaller gathers ran
 # slower split over two threads: they are bound by the memory both cores share)
 PARALLEL_JOINS = 1 << 21
-# the compiled loop of a lower-bound row computes rather than waits on memory, so it gains on two
-# cores from far fewer joins: past a thread's hand-off (about 60 us here, some 100,000 joins of it)
-PARALLEL_SORTED_JOINS = 1 << 18
+# the compiled loops compute rather than wait on memory, so they gain on two cores from far fewer
+# joins: past a thread's hand-off (about 60 us here, some 100,000 joins of theirs)
+PARALLEL_COMPILED_JOINS = 1 << 18
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
 _step_pool: ThreadPoolExecutor | None = None
@@ -95,8 +95,11 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
     """
     n = len(src) if edges is None else len(edges)
     G = len(starts)
+    out = np.empty(G, np.float32) if edges is None and kernels.loaded() else None
 
     def part(g0: int, g1: int) -> np.ndarray:
+        if out is not None and kernels.least_per_group_rows(cost, src, weight, starts, out, g0, g1):
+            return out[g0:g1]
         a, b = int(starts[g0]), int(starts[g1]) if g1 < G else n
         if edges is None:
             s, w = src[a:b], weight[a:b]
@@ -107,7 +110,7 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
 
     if G == 0:
         return np.empty(0, np.float32)
-    if n < PARALLEL_JOINS or CORES == 1:
+    if n < (PARALLEL_JOINS if out is None else PARALLEL_COMPILED_JOINS) or CORES == 1:
         return part(0, G)
     cuts = np.unique(np.searchsorted(starts, np.arange(1, CORES) * (n / CORES)))
     bounds = [0, *(int(c) for c in cuts if 0 < c < G), G]
@@ -126,7 +129,7 @@ def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhi
     """
     out = None if start is None else np.array(start, np.float32)
     least = None if start is None else np.float32(np.min(cost))
-    parallel = PARALLEL_SORTED_JOINS if out is not None and kernels.loaded() else PARALLEL_JOINS
+    parallel = PARALLEL_COMPILED_JOINS if out is not None and kernels.loaded() else PARALLEL_JOINS
 
     def part(r0: int, r1: int) -> np.ndarray:
         if out is not None and kernels.least_per_sorted_row(cost, least, src, weight, out, r0, r1):

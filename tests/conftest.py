@@ -116,4 +116,5 @@ def loops(request, monkeypatch):
         assert kernels.wait_until_loaded()
     else:
         monkeypatch.setattr(kernels, "_least_sorted", None)
+        monkeypatch.setattr(kernels, "_least_grouped", None)
         monkeypatch.setattr(kernels, "_pushed", None)

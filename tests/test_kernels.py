@@ -49,10 +49,32 @@ def test_with_every_source_unreachable_the_row_is_its_start(loaded):
 
 def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
     monkeypatch.setattr(kernels, "_least_sorted", None)
+    monkeypatch.setattr(kernels, "_least_grouped", None)
     row = np.zeros(2, np.float32)
     assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
                                             np.ones((2, 2), np.float32), row, 0, 2)
+    assert not kernels.least_per_group_rows(np.ones(3, np.float32), np.zeros(4, np.intp), np.ones(4, np.float32),
+                                            np.array([0, 2]), row, 0, 2)
     assert (row == 0).all()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_grouped_joins_give_each_groups_least_join(loaded, seed):
+    """Groups of uneven length (one join to forty), unreachable sources, the least join anywhere
+    in a group; only the groups asked for are written."""
+    rng = np.random.default_rng(seed)
+    M, G = 200, 90
+    sizes = rng.integers(1, 41, G)
+    starts = np.cumsum(sizes) - sizes
+    cost = rng.random(M, dtype=np.float32) * 3
+    cost[rng.random(M) < 0.2] = np.inf
+    src = rng.integers(0, M, sizes.sum())
+    weight = rng.random(sizes.sum(), dtype=np.float32)
+    expected = [min(cost[src[e]] + weight[e] for e in range(a, a + n)) for a, n in zip(starts, sizes)]
+    row = np.full(G, -1, np.float32)
+    assert kernels.least_per_group_rows(cost, src, weight, starts, row, 10, G)
+    np.testing.assert_array_equal(row[10:], expected[10:])
+    assert (row[:10] == -1).all()
 
 
 def pushed_by_definition(cost, sources, succ, succ_weight, within, needed, complete):

@@ -61,8 +61,9 @@ def test_a_layer_step_is_the_dense_min_plus_product(k, spread, deep):
 
 
 @pytest.mark.parametrize("cores", [2, 3, 8])
-def test_a_long_stage_read_on_every_core_gives_each_groups_least_join(monkeypatch, cores):
+def test_a_long_stage_read_on_every_core_gives_each_groups_least_join(monkeypatch, cores, loops):
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
+    monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
     rng = np.random.default_rng(cores)
     sizes = rng.integers(1, 40, 101)  # groups of uneven length
@@ -222,7 +223,7 @@ def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monke
     """Each alone, or both at once (``bracket``: the listed row read while other cores read the
     deep lists, as a bounded run makes them)."""
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)  # the deep lists read on every core
-    monkeypatch.setattr(transitions, "PARALLEL_SORTED_JOINS", 1)
+    monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
     f = random_library(300, seed=8).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
@@ -244,7 +245,7 @@ def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading,
     can lower some B (its own predecessors all dear, the cheap sources those whose own lists end
     highest), every one."""
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
-    monkeypatch.setattr(transitions, "PARALLEL_SORTED_JOINS", 1)
+    monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
     f = random_library(300, seed=8).features
     graph = build_graph(f, k=4, deep=8)
