@@ -6,6 +6,9 @@
   capture, so a row takes half the time; where costs spread widely, nearly all: a fifth less).
 - ``least_per_group_rows``: a layer step's first stage (every segment's listed joins in, grouped
   by segment) read in one pass, not gathered into a temporary and reduced (a third faster).
+- ``least_into_targets``: the same for the targets a step's later stage reads (a part of their
+  own deep lists, and the joins into them that other segments list), without gathering the
+  lists into temporaries first.
 - ``pushed_row``: a bounded step from a few sources (most steps of the repetition search) in
   one call, not a dozen numpy calls of a few microseconds each.
 
@@ -26,11 +29,12 @@ log = logging.getLogger("choreo")
 # the compiled loops, once loaded
 _least_sorted: Callable | None = None
 _least_grouped: Callable | None = None
+_least_into: Callable | None = None
 _pushed: Callable | None = None
 _loading: threading.Thread | None = None
 
 
-def _compile() -> tuple[Callable, Callable, Callable]:
+def _compile() -> tuple[Callable, Callable, Callable, Callable]:
     import numba
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
@@ -56,6 +60,22 @@ def _compile() -> tuple[Callable, Callable, Callable]:
                 if v < low:
                     low = v
             row[g] = low
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def least_into(cost, src, weight, j0, j1, extra_src, extra_weight, extra_starts, targets, row, t0, t1):
+        for t in range(t0, t1):
+            b = targets[t]
+            low = np.float32(np.inf)
+            for j in range(j0, j1):
+                v = cost[src[b, j]] + weight[b, j]
+                if v < low:
+                    low = v
+            if len(extra_starts):
+                for e in range(extra_starts[b], extra_starts[b + 1]):
+                    v = cost[extra_src[e]] + extra_weight[e]
+                    if v < low:
+                        low = v
+            row[t] = low
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def pushed(cost, sources, succ, succ_weight, within, needed, complete):
@@ -88,15 +108,18 @@ def _compile() -> tuple[Callable, Callable, Callable]:
     probe = np.zeros(1, np.float32)
     least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
     least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
+    for starts in (np.zeros(0, np.intp), np.zeros(2, np.intp)):
+        least_into(probe, np.zeros((1, 1), np.intp), probe.reshape(1, 1), 0, 1, np.zeros(0, np.intp), probe[:0],
+                   starts, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, least_grouped, pushed
+    return least_sorted, least_grouped, least_into, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _least_grouped, _pushed
+    global _least_sorted, _least_grouped, _least_into, _pushed
     try:
-        _least_sorted, _least_grouped, _pushed = _compile()
+        _least_sorted, _least_grouped, _least_into, _pushed = _compile()
     except Exception as error:  # numba missing or broken: numpy reads every row whole
         log.info("the compiled layer-step loops are not available (%s); numpy reads the rows", error)
 
@@ -153,6 +176,26 @@ def least_per_group_rows(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, 
     return True
 
 
+def least_into_targets(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, places: tuple[int, int],
+                       extras: tuple[np.ndarray, np.ndarray, np.ndarray] | None, targets: np.ndarray,
+                       row: np.ndarray, t0: int, t1: int) -> bool:
+    """row[t] = min over j in ``places`` of cost[src[b, j]] + weight[b, j] and over the ``extras``
+    joins into b, for b = targets[t] and t in [t0, t1), in place; False, the row untouched, until
+    the compiled loop is loaded.
+
+    cost [M] float32, src [M, n] intp, weight [M, n] float32, places (j0, j1), extras (src [E]
+    intp, weight [E] float32, starts [M + 1] intp: b's joins from starts[b] to starts[b + 1]) or
+    None, targets [T] intp, row [T] float32.
+    """
+    loop = _least_into
+    if loop is None:
+        return False
+    extra_src, extra_weight, extra_starts = extras or (_NO_JOINS, np.zeros(0, np.float32), _NO_JOINS)
+    loop(cost, src, weight, places[0], places[1], extra_src, extra_weight, extra_starts, targets, row, t0, t1)
+    return True
+
+
+_NO_JOINS = np.zeros(0, np.intp)
 _NOT_NEEDED = np.zeros(0, np.bool_)  # "every target needed", in the loop's types
 
 

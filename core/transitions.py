@@ -150,6 +150,31 @@ def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhi
     return rows if meanwhile is None else (rows, other)
 
 
+def least_into(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, places: tuple[int, int],
+               targets: np.ndarray, extras: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None):
+    """[T] min over j in ``places`` of cost[src[b, j]] + weight[b, j] and over the ``extras`` joins
+    into b (``kernels.least_into_targets``), for each b of ``targets``, split by targets over every
+    core when long; None until the compiled loop is loaded."""
+    if not kernels.loaded():
+        return None
+    row = np.empty(len(targets), np.float32)
+    targets = np.asarray(targets, np.intp)  # the types the loop was compiled for
+
+    def part(t0: int, t1: int) -> None:
+        kernels.least_into_targets(cost, src, weight, places, extras, targets, row, t0, t1)
+
+    n = len(targets)
+    if n * (places[1] - places[0]) < PARALLEL_COMPILED_JOINS or CORES == 1:
+        part(0, n)
+        return row
+    cuts = [n * i // CORES for i in range(CORES + 1)]
+    parts = [step_pool().submit(part, a, b) for a, b in zip(cuts[1:-1], cuts[2:])]
+    part(cuts[0], cuts[1])
+    for p in parts:
+        p.result()
+    return row
+
+
 def step_pool() -> ThreadPoolExecutor:
     """The threads, one per core, that long layer stages are split over (made once)."""
     global _step_pool
@@ -566,6 +591,11 @@ class DeepJoins(ListedJoins):
     def minimum(self, cost: np.ndarray, targets: np.ndarray, skip: int = 0) -> np.ndarray:
         """The least cost[A] + w(A, B) over the listed in-edges of each of ``targets``, less its
         ``skip`` cheapest predecessors (a shallower list's, read already)."""
+        depth = self.own_src.shape[1]
+        compiled = least_into(cost, self.own_src, self.own_weight, (skip, depth), targets,
+                              (self.extra_src, self.extra_weight, self.extra_starts))
+        if compiled is not None:
+            return compiled
         best = self.own_minimum(cost, targets, slice(skip, None))
         n = self.extra_starts[targets + 1] - self.extra_starts[targets]
         some = np.flatnonzero(n)
@@ -579,6 +609,10 @@ class DeepJoins(ListedJoins):
 
     def own_minimum(self, cost: np.ndarray, targets: np.ndarray, places: slice) -> np.ndarray:
         """The least cost[A] + w(A, B) over the ``places`` of each target's own list."""
+        j0, j1, _ = places.indices(self.own_src.shape[1])
+        compiled = least_into(cost, self.own_src, self.own_weight, (j0, j1), targets)
+        if compiled is not None:
+            return compiled
         return np.min(np.take(cost, self.own_src[targets, places]) + self.own_weight[targets, places], axis=1,
                       initial=np.inf)
 

@@ -117,4 +117,5 @@ def loops(request, monkeypatch):
     else:
         monkeypatch.setattr(kernels, "_least_sorted", None)
         monkeypatch.setattr(kernels, "_least_grouped", None)
+        monkeypatch.setattr(kernels, "_least_into", None)
         monkeypatch.setattr(kernels, "_pushed", None)

@@ -50,11 +50,14 @@ def test_with_every_source_unreachable_the_row_is_its_start(loaded):
 def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
     monkeypatch.setattr(kernels, "_least_sorted", None)
     monkeypatch.setattr(kernels, "_least_grouped", None)
+    monkeypatch.setattr(kernels, "_least_into", None)
     row = np.zeros(2, np.float32)
     assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
                                             np.ones((2, 2), np.float32), row, 0, 2)
     assert not kernels.least_per_group_rows(np.ones(3, np.float32), np.zeros(4, np.intp), np.ones(4, np.float32),
                                             np.array([0, 2]), row, 0, 2)
+    assert not kernels.least_into_targets(np.ones(3, np.float32), np.zeros((3, 2), np.intp), np.ones((3, 2), np.float32),
+                                          (0, 2), None, np.array([0, 1]), row, 0, 2)
     assert (row == 0).all()
 
 
@@ -118,3 +121,28 @@ def test_a_step_pushed_from_few_sources_gives_their_listed_least_under_its_limit
     np.testing.assert_array_equal(best, want)
     np.testing.assert_array_equal(open_, want_open)
     assert np.isfinite(best).any() and (len(open_) > 0) == (limits != "under the unlisted floor" and not complete)
+
+
+@pytest.mark.parametrize("extras", [False, True])
+def test_a_step_read_for_some_targets_gives_their_least_over_part_of_their_lists_and_the_extras(loaded, extras):
+    """Targets in any order, repeated; a part of each own list (past the first few columns); the
+    extra joins into each target, some targets with none; unreachable sources."""
+    rng = np.random.default_rng(3)
+    M, n = 150, 12
+    cost = rng.random(M, dtype=np.float32) * 2
+    cost[rng.random(M) < 0.2] = np.inf
+    src, weight = rng.integers(0, M, (M, n)), rng.random((M, n), dtype=np.float32)
+    sizes = rng.integers(0, 5, M)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    extra_src, extra_weight = rng.integers(0, M, starts[-1]), rng.random(starts[-1], dtype=np.float32) * 0.5
+    targets = rng.integers(0, M, 60)
+    expected = []
+    for b in targets:
+        joins = [cost[src[b, j]] + weight[b, j] for j in range(4, n)]
+        if extras:
+            joins += [cost[extra_src[e]] + extra_weight[e] for e in range(starts[b], starts[b + 1])]
+        expected.append(min(joins))
+    row = np.full(len(targets), -1, np.float32)
+    assert kernels.least_into_targets(cost, src, weight, (4, n), (extra_src, extra_weight, starts) if extras else None,
+                                      targets, row, 0, len(targets))
+    np.testing.assert_array_equal(row, expected)

@@ -39,9 +39,14 @@ def test_one_worker_and_two_build_the_same_graph():
 @pytest.mark.parametrize("k", [2, 6, 20])
 @pytest.mark.parametrize("spread", [0.01, 1.0, 30.0])
 @pytest.mark.parametrize("deep", [2, 1])  # deep lists twice as long as the first, or no longer
-def test_a_layer_step_is_the_dense_min_plus_product(k, spread, deep):
+@pytest.mark.parametrize("cores", [1, 3])
+def test_a_layer_step_is_the_dense_min_plus_product(k, spread, deep, cores, loops, monkeypatch):
     """Every (k, cost spread) pair, including ones where the bound proves almost nothing and the
-    exact fall-back does most of the work."""
+    exact fall-back does most of the work; read by the compiled loops or numpy, on one core or
+    every stage split over three."""
+    monkeypatch.setattr(transitions, "CORES", cores)
+    monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
+    monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     f = random_library(250, seed=3).features
     C = dense(f)
     relaxer = LayerRelaxer(build_graph(f, k=k, deep=deep * k), beta=0.5)
