@@ -9,6 +9,8 @@
 - ``least_into_targets``: the same for the targets a step's later stage reads (a part of their
   own deep lists, and the joins into them that other segments list), without gathering the
   lists into temporaries first.
+- ``unlisted_bound``: the bound on the joins no list holds, one pass each way over the sources
+  sorted by their floors, not a dozen array operations of a few microseconds each.
 - ``pushed_row``: a bounded step from a few sources (most steps of the repetition search) in
   one call, not a dozen numpy calls of a few microseconds each.
 
@@ -30,11 +32,12 @@ log = logging.getLogger("choreo")
 _least_sorted: Callable | None = None
 _least_grouped: Callable | None = None
 _least_into: Callable | None = None
+_unlisted: Callable | None = None
 _pushed: Callable | None = None
 _loading: threading.Thread | None = None
 
 
-def _compile() -> tuple[Callable, Callable, Callable, Callable]:
+def _compile() -> tuple[Callable, ...]:
     import numba
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
@@ -78,6 +81,25 @@ def _compile() -> tuple[Callable, Callable, Callable, Callable]:
             row[t] = low
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def unlisted(cost, by_floor_out, floor_out_sorted, split, floor_in, targets, row):
+        n = len(cost)
+        low = np.empty(n, np.float32)  # min cost over A sorted below a split
+        high = np.empty(n, np.float32)  # min cost + floor_out over A from a split on
+        m = np.float32(np.inf)
+        for i in range(n):
+            m = min(m, cost[by_floor_out[i]])
+            low[i] = m
+        m = np.float32(np.inf)
+        for i in range(n - 1, -1, -1):
+            m = min(m, cost[by_floor_out[i]] + floor_out_sorted[i])
+            high[i] = m
+        for t in range(len(targets)):
+            b = targets[t]
+            s = split[b]
+            below = low[s - 1] + floor_in[b] if s > 0 else np.float32(np.inf)
+            row[t] = min(below, high[s]) if s < n else below
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
     def pushed(cost, sources, succ, succ_weight, within, needed, complete):
         M, D = len(cost), succ.shape[1]
         best = np.full(M, np.inf, np.float32)
@@ -108,18 +130,19 @@ def _compile() -> tuple[Callable, Callable, Callable, Callable]:
     probe = np.zeros(1, np.float32)
     least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
     least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
+    unlisted(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe, np.zeros(0, np.intp), probe.copy())
     for starts in (np.zeros(0, np.intp), np.zeros(2, np.intp)):
         least_into(probe, np.zeros((1, 1), np.intp), probe.reshape(1, 1), 0, 1, np.zeros(0, np.intp), probe[:0],
                    starts, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, least_grouped, least_into, pushed
+    return least_sorted, least_grouped, least_into, unlisted, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _least_grouped, _least_into, _pushed
+    global _least_sorted, _least_grouped, _least_into, _unlisted, _pushed
     try:
-        _least_sorted, _least_grouped, _least_into, _pushed = _compile()
+        _least_sorted, _least_grouped, _least_into, _unlisted, _pushed = _compile()
     except Exception as error:  # numba missing or broken: numpy reads every row whole
         log.info("the compiled layer-step loops are not available (%s); numpy reads the rows", error)
 
@@ -193,6 +216,24 @@ def least_into_targets(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, pl
     extra_src, extra_weight, extra_starts = extras or (_NO_JOINS, np.zeros(0, np.float32), _NO_JOINS)
     loop(cost, src, weight, places[0], places[1], extra_src, extra_weight, extra_starts, targets, row, t0, t1)
     return True
+
+
+def unlisted_bound(cost: np.ndarray, by_floor_out: np.ndarray, floor_out_sorted: np.ndarray, split: np.ndarray,
+                   floor_in: np.ndarray, targets: np.ndarray | None) -> np.ndarray | None:
+    """[T] min over A of cost[A] + max(floor_in[b], floor_out[A]) for each b of ``targets`` (every
+    b when None), as ``ListedJoins.bound`` reads it from A sorted by floor_out (``split[b]``: how
+    many of them have floor_out <= floor_in[b]); None until the compiled loop is loaded.
+
+    cost [M] float32, by_floor_out [M] intp, floor_out_sorted [M] float32, split [M] intp,
+    floor_in [M] float32, targets [T] intp.
+    """
+    loop = _unlisted
+    if loop is None:
+        return None
+    targets = np.arange(len(split)) if targets is None else np.asarray(targets, np.intp)
+    row = np.empty(len(targets), np.float32)
+    loop(cost, by_floor_out, floor_out_sorted, split, floor_in, targets, row)
+    return row
 
 
 _NO_JOINS = np.zeros(0, np.intp)

@@ -542,6 +542,10 @@ class ListedJoins:
             if len(sources) * len(targets) <= len(cost):  # a bounded run's row: directly, not sorted
                 floors = np.maximum(self.floor_out[sources, None], self.floor_in[None, targets])
                 return np.min(cost[sources, None] + floors, axis=0, initial=np.inf)
+        compiled = kernels.unlisted_bound(cost, self.by_floor_out, self.floor_out_sorted, self.split, self.floor_in,
+                                          targets)
+        if compiled is not None:
+            return compiled
         c = cost[self.by_floor_out]
         low = np.minimum.accumulate(c)  # min cost over A sorted below a split
         high = np.minimum.accumulate((c + self.floor_out_sorted)[::-1])[::-1]  # over A above it

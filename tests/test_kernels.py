@@ -51,6 +51,7 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
     monkeypatch.setattr(kernels, "_least_sorted", None)
     monkeypatch.setattr(kernels, "_least_grouped", None)
     monkeypatch.setattr(kernels, "_least_into", None)
+    monkeypatch.setattr(kernels, "_unlisted", None)
     row = np.zeros(2, np.float32)
     assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
                                             np.ones((2, 2), np.float32), row, 0, 2)
@@ -58,6 +59,8 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
                                             np.array([0, 2]), row, 0, 2)
     assert not kernels.least_into_targets(np.ones(3, np.float32), np.zeros((3, 2), np.intp), np.ones((3, 2), np.float32),
                                           (0, 2), None, np.array([0, 1]), row, 0, 2)
+    assert kernels.unlisted_bound(np.ones(2, np.float32), np.arange(2), np.ones(2, np.float32), np.ones(2, np.intp),
+                                  np.ones(2, np.float32), None) is None
     assert (row == 0).all()
 
 
@@ -146,3 +149,24 @@ def test_a_step_read_for_some_targets_gives_their_least_over_part_of_their_lists
     assert kernels.least_into_targets(cost, src, weight, (4, n), (extra_src, extra_weight, starts) if extras else None,
                                       targets, row, 0, len(targets))
     np.testing.assert_array_equal(row, expected)
+
+
+@pytest.mark.parametrize("targets", [None, "some"])
+def test_the_bound_on_unlisted_joins_is_the_least_over_sources_of_cost_plus_the_larger_floor(loaded, targets):
+    """min over A of cost[A] + max(floor_in[b], floor_out[A]), summed directly, for every b or for
+    some in any order; floors with ties, unreachable sources, a b whose floor is under every A's
+    and one over every A's (the split at either end)."""
+    rng = np.random.default_rng(5)
+    M = 120
+    cost = rng.random(M, dtype=np.float32) * 2
+    cost[rng.random(M) < 0.25] = np.inf
+    floor_out = rng.choice(np.linspace(0.1, 1.0, 10), M).astype(np.float32)
+    floor_in = rng.choice(np.linspace(0.05, 1.05, 21), M).astype(np.float32)
+    floor_in[:2] = (0.0, 5.0)
+    by_floor_out = np.argsort(floor_out, kind="stable")
+    split = np.searchsorted(floor_out[by_floor_out], floor_in, side="right")
+    b = np.arange(M) if targets is None else rng.integers(0, M, 40)
+    expected = (cost[:, None] + np.maximum(floor_in[None, b], floor_out[:, None])).min(axis=0)
+    got = kernels.unlisted_bound(cost, by_floor_out, floor_out[by_floor_out], split, floor_in,
+                                 None if targets is None else b)
+    np.testing.assert_array_equal(got, expected)
