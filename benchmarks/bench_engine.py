@@ -183,9 +183,15 @@ def real_motion_library() -> Library | None:
     return Library(None, {}, libs[0].fps, [], segments, SegmentFeatures(sim_scale=libs[0].features.sim_scale, **arrays))
 
 
+REFILL_RUNS = 3  # the re-fills' figures are medians of this many runs
+
+
 def cold(filler: Filler) -> Filler:
-    """The filler without its solved runs and their tables, kept rows and kept bounds, as a first solve finds it."""
-    for kept in (filler._runs, filler._tables, filler._forward, filler._backward, filler._bounds):
+    """The filler without its solved runs and their tables, kept rows and kept bounds, pinned
+    segments' joins and its record of the ends solved before, as a first solve finds it (what it
+    has measured of the library's steps it keeps)."""
+    for kept in (filler._runs, filler._tables, filler._forward, filler._backward, filler._bounds,
+                 filler._pin_edges, filler._ends):
         kept.clear()
     return filler
 
@@ -208,22 +214,30 @@ def fill_figures(lib: Library, bars: tuple[int, ...], label: str) -> list[dict]:
         pins = {10: 0, K // 2: 1}
         t_fill, plan = timed(lambda: cold(filler).solve(pins), repeat=2)
         # moving the pin of bar 10 re-solves bars 0-9 and 11..K/2-1 only; then the same pin moved
-        # on, as a user tries moves on one bar (the median of three more)
+        # on, as a user tries moves on one bar (the median of three more); each the median of
+        # REFILL_RUNS such sequences, each after a first fill (a re-fill changes what is kept, so
+        # it cannot be repeated as it is)
 
         def refills(f: Filler) -> tuple[float, float, Fill]:
-            first, again = timed(lambda: f.solve({10: 2, K // 2: 1}), repeat=1)
-            later = [timed(lambda: f.solve({10: m, K // 2: 1}), repeat=1)[0] for m in (3, 4, 5)]
-            return first, float(np.median(later)), again
+            firsts, laters = [], []
+            for _ in range(REFILL_RUNS):
+                cold(f).solve(pins)
+                first, again = timed(lambda: f.solve({10: 2, K // 2: 1}), repeat=1)
+                firsts.append(first)
+                laters.append(np.median([timed(lambda: f.solve({10: m, K // 2: 1}), repeat=1)[0] for m in (3, 4, 5)]))
+            return float(np.median(firsts)), float(np.median(laters)), again
         t_refill, t_later, again = refills(filler)
-        cold(free).solve(pins)
         t_free_refill, t_free_later, _ = refills(free)
 
         def prepared_refill(f: Filler) -> tuple[float, float]:
             """The studio's idle work after a fill (``Filler.prepare``), then the first move of a pin
-            (to a segment not pinned before, as the first re-fill above)."""
-            cold(f).solve(pins)
-            t_prepare, _ = timed(lambda: f.prepare(pins), repeat=1)
-            return t_prepare, timed(lambda: f.solve({10: 6, K // 2: 1}), repeat=1)[0]
+            (to a segment not pinned before, as the first re-fill above); medians of REFILL_RUNS."""
+            runs = []
+            for _ in range(REFILL_RUNS):
+                cold(f).solve(pins)
+                t_prepare, _ = timed(lambda: f.prepare(pins), repeat=1)
+                runs.append((t_prepare, timed(lambda: f.solve({10: 6, K // 2: 1}), repeat=1)[0]))
+            return tuple(float(t) for t in np.median(runs, axis=0))
         t_prepare, t_prepared = prepared_refill(filler)
         t_free_prepare, t_free_prepared = prepared_refill(free)
         row = {"library": label, "segments": M, "bars": K, "graph_build_s": round(t_graph, 3),
