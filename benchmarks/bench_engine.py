@@ -288,6 +288,32 @@ def studio_moves(lib: Library, bars: int = 90) -> dict:
     return out
 
 
+def targets(out: dict) -> dict:
+    """The engine's performance targets (issue 13) against this run's figures at 90 bars: for
+    each, the figure, its limit and whether it is under it. A re-fill is read both cold (right
+    after a fill, nothing prepared) and as the studio makes it (after its idle preparation)."""
+    rows = {(r["library"].split()[0], r["segments"]): r for r in out["fill"] if r["bars"] == 90}
+    checks = []
+    for (kind, M), r in rows.items():
+        if M >= 20000:
+            checks += [(f"{kind} {M}: fill without the rule", r["fill_without_rule_s"], 1.0),
+                       (f"{kind} {M}: fill with the rule", r["fill_with_rule_s"], 1.0),
+                       (f"{kind} {M}: re-fill after one pin change", r["refill_after_one_pin_change_s"], 0.2)]
+        elif M >= 2000:
+            checks += [(f"{kind} {M}: fill with the rule", r["fill_with_rule_s"], 0.1),
+                       (f"{kind} {M}: fill without the rule", r["fill_without_rule_s"], 0.1),
+                       (f"{kind} {M}: re-fill after one pin change, cold", r["refill_after_one_pin_change_s"], 0.02),
+                       (f"{kind} {M}: re-fill after the idle preparation", r["refill_after_idle_preparation_s"][0],
+                        0.02)]
+        if kind == "real":
+            checks.append((f"{kind} {M}: share of layers with exact joins", r["layers_with_exact_joins"], 0.05))
+    for M, rounds in out["feedback_round_s"].items():
+        if M >= 20000:
+            checks.append((f"synthetic {M}: one feedback round, nothing kept", rounds["nothing_kept"], 0.01))
+    checks.append(("peak RSS of the run, MB", out["peak_rss_mb"], 2048))
+    return {name: {"value": value, "limit": limit, "met": bool(value < limit)} for name, value, limit in checks}
+
+
 def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
     counters = cpu_counters()
     out: dict = {"machine_pace_ms_before": machine_pace_ms(), "fill": [], "dijkstra_check": None,
@@ -329,6 +355,7 @@ def main(quick: bool = False, sizes: tuple[int, ...] | None = None) -> dict:
         out["demo_import_s"] = {"cold": round(first, 3), "warm": round(time.perf_counter() - t0, 3)}
     out["machine_pace_ms_after"] = machine_pace_ms()
     out["cpu_time_stolen_by_the_host"] = stolen_share(counters, cpu_counters())
+    out["targets"] = targets(out)
     return out
 
 
