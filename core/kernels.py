@@ -11,6 +11,8 @@
   lists into temporaries first.
 - ``unlisted_bound``: the bound on the joins no list holds, one pass each way over the sources
   sorted by their floors, not a dozen array operations of a few microseconds each.
+- ``join_costs``: exact C_connect of pairs (a pinned segment's joins out and in, the joins a
+  step computes exactly) in one pass, not through [n, L, 3] temporaries (five times faster).
 - ``pushed_row``: a bounded step from a few sources (most steps of the repetition search) in
   one call, not a dozen numpy calls of a few microseconds each.
 
@@ -33,6 +35,7 @@ _least_sorted: Callable | None = None
 _least_grouped: Callable | None = None
 _least_into: Callable | None = None
 _unlisted: Callable | None = None
+_join_costs: Callable | None = None
 _pushed: Callable | None = None
 _loading: threading.Thread | None = None
 
@@ -100,6 +103,23 @@ def _compile() -> tuple[Callable, ...]:
             row[t] = min(below, high[s]) if s < n else below
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def join_costs(x, ra, e, rb, a, b, link_weights, still, eps, out, i0, i1):
+        for i in range(i0, i1):
+            p, q = a[i], b[i]
+            total = 0.0
+            for link in range(x.shape[1]):
+                g0, g1, g2 = e[q, link, 0] - x[p, link, 0], e[q, link, 1] - x[p, link, 1], e[q, link, 2] - x[p, link, 2]
+                s = x[p, link, 0] * e[q, link, 0] + x[p, link, 1] * e[q, link, 1] + x[p, link, 2] * e[q, link, 2]
+                n2 = g0 * g0 + g1 * g1 + g2 * g2
+                if n2 > still:  # h(0) = 0: the link term vanishes
+                    out_going = max(g0 * ra[p, link, 0] + g1 * ra[p, link, 1] + g2 * ra[p, link, 2], 0.0)
+                    in_coming = max(g0 * rb[q, link, 0] + g1 * rb[q, link, 1] + g2 * rb[q, link, 2], 0.0)
+                    s += out_going * in_coming / n2
+                total += s * link_weights[link]
+            total = max(total, eps)
+            out[i] = 1.0 / (total * total)
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
     def pushed(cost, sources, succ, succ_weight, within, needed, complete):
         M, D = len(cost), succ.shape[1]
         best = np.full(M, np.inf, np.float32)
@@ -131,18 +151,21 @@ def _compile() -> tuple[Callable, ...]:
     least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
     least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
     unlisted(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe, np.zeros(0, np.intp), probe.copy())
+    unit = np.zeros((1, 1, 3))
+    join_costs(unit, unit, unit, unit, np.zeros(1, np.intp), np.zeros(1, np.intp), np.ones(1), 0.0, 1.0, probe.copy(),
+               0, 1)
     for starts in (np.zeros(0, np.intp), np.zeros(2, np.intp)):
         least_into(probe, np.zeros((1, 1), np.intp), probe.reshape(1, 1), 0, 1, np.zeros(0, np.intp), probe[:0],
                    starts, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, least_grouped, least_into, unlisted, pushed
+    return least_sorted, least_grouped, least_into, unlisted, join_costs, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _least_grouped, _least_into, _unlisted, _pushed
+    global _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _pushed
     try:
-        _least_sorted, _least_grouped, _least_into, _unlisted, _pushed = _compile()
+        _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _pushed = _compile()
     except Exception as error:  # numba missing or broken: numpy reads every row whole
         log.info("the compiled layer-step loops are not available (%s); numpy reads the rows", error)
 
@@ -234,6 +257,22 @@ def unlisted_bound(cost: np.ndarray, by_floor_out: np.ndarray, floor_out_sorted:
     row = np.empty(len(targets), np.float32)
     loop(cost, by_floor_out, floor_out_sorted, split, floor_in, targets, row)
     return row
+
+
+def join_costs(units: list[np.ndarray], a: np.ndarray, b: np.ndarray, link_weights: np.ndarray, still: float,
+               eps: float, out: np.ndarray, i0: int, i1: int) -> bool:
+    """out[i] = C_connect of the pair (a[i], b[i]) for i in [i0, i1), in place, as
+    ``core.connect.connect_cost_units`` computes it (float64, each sum in its own order, so equal
+    to it to float32 rounding); False, ``out`` untouched, until the compiled loop is loaded.
+
+    units : the unit join directions exit_dir, exit_rate, entry_dir, entry_rate, each [M, L, 3]
+        float64; a, b [n] intp; link_weights [L] float64; out [n] float32.
+    """
+    loop = _join_costs
+    if loop is None:
+        return False
+    loop(*units, a, b, link_weights, still, eps, out, i0, i1)
+    return True
 
 
 _NO_JOINS = np.zeros(0, np.intp)

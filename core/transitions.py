@@ -43,7 +43,8 @@ import numpy as np
 
 from . import cache, kernels
 from .errors import Cancelled
-from .connect import connect_cost_matrix_units, connect_cost_units, unit_vectors
+from .connect import EPS, STILL, connect_cost_matrix_units, connect_cost_units, unit_vectors
+from .motion.features import LINK_WEIGHTS
 
 GRAPH_VERSION = b"transitions-3"  # 2: successor lists as deep as predecessor lists; 3: key without k
 # of the arrays cached beside a graph (``TransitionGraph._derived``); 2: whole lists only; 3: raw .npy,
@@ -210,8 +211,12 @@ class FeatureCosts:
         temporaries stay in the processor's cache)."""
         x, ra, e, rb = self.units()
         out = np.empty(len(a), np.float32)
+        if kernels.loaded():
+            a, b = np.asarray(a, np.intp), np.asarray(b, np.intp)
 
         def blocks(first: int, last: int) -> None:
+            if kernels.join_costs([x, ra, e, rb], a, b, LINK_WEIGHTS, STILL, EPS, out, first, last):
+                return
             for i in range(first, last, PAIRS_PER_BLOCK):
                 j = min(i + PAIRS_PER_BLOCK, last)
                 out[i:j] = connect_cost_units(x[a[i:j]], ra[a[i:j]], e[b[i:j]], rb[b[i:j]])

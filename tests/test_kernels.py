@@ -52,6 +52,7 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
     monkeypatch.setattr(kernels, "_least_grouped", None)
     monkeypatch.setattr(kernels, "_least_into", None)
     monkeypatch.setattr(kernels, "_unlisted", None)
+    monkeypatch.setattr(kernels, "_join_costs", None)
     row = np.zeros(2, np.float32)
     assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
                                             np.ones((2, 2), np.float32), row, 0, 2)
@@ -61,6 +62,8 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
                                           (0, 2), None, np.array([0, 1]), row, 0, 2)
     assert kernels.unlisted_bound(np.ones(2, np.float32), np.arange(2), np.ones(2, np.float32), np.ones(2, np.intp),
                                   np.ones(2, np.float32), None) is None
+    units = [np.zeros((3, 2, 3))] * 4
+    assert not kernels.join_costs(units, np.zeros(2, np.intp), np.ones(2, np.intp), np.ones(2), 1e-12, 0.05, row, 0, 2)
     assert (row == 0).all()
 
 
@@ -170,3 +173,24 @@ def test_the_bound_on_unlisted_joins_is_the_least_over_sources_of_cost_plus_the_
     got = kernels.unlisted_bound(cost, by_floor_out, floor_out[by_floor_out], split, floor_in,
                                  None if targets is None else b)
     np.testing.assert_array_equal(got, expected)
+
+
+def test_join_costs_are_the_definitions_to_float32_rounding(loaded):
+    """Random unit directions, some links of zero length (h(0) = 0), pairs whose entry pose is the
+    exit pose (no link moves across the join: S_move vanishes) and opposite poses (the cost
+    capped by EPS): C_connect as ``connect_cost_units`` computes it, in float64 then float32."""
+    from core.connect import EPS, STILL, connect_cost_units, unit_vectors
+    from core.motion.features import LINK_WEIGHTS
+    rng = np.random.default_rng(8)
+    M, L = 60, len(LINK_WEIGHTS)
+    units = [unit_vectors(rng.normal(size=(M, L, 3))) for _ in range(4)]
+    units[1][3, 2] = units[3][5, 0] = 0.0
+    units[2][10] = units[0][10]  # the pair (10, 10): entry pose = exit pose
+    units[2][11] = -units[0][12]  # the pair (12, 11): opposite poses
+    a = np.concatenate([rng.integers(0, M, 500), [10, 12, 3]])
+    b = np.concatenate([rng.integers(0, M, 500), [10, 11, 5]])
+    out = np.full(len(a), -1, np.float32)
+    assert kernels.join_costs(units, a, b, LINK_WEIGHTS, STILL, EPS, out, 0, len(a))
+    expected = connect_cost_units(*(u[i] for u, i in zip(units, (a, a, b, b)))).astype(np.float32)
+    np.testing.assert_allclose(out, expected, rtol=1e-6)
+    assert out[-2] == np.float32(1 / EPS ** 2)
