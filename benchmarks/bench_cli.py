@@ -10,7 +10,8 @@ process that opens the library, fills the song, stitches the dance, writes the B
 prints its quality report. Printed: the seconds of the first run and of each later one, and
 the largest peak resident memory of any run. Then, in this process, the hardest fill for that
 library: K bars of equal length with random climax levels (every bar fitted by every segment,
-the music cost no help in telling near-duplicate moves apart), and a re-fill after one pin.
+the music cost no help in telling near-duplicate moves apart), and a re-fill after one pin:
+as ``choreo generate`` runs it (numpy), then with the compiled loops loaded, as the studio runs it.
 Before and after, the machine's pace (``bench_engine.machine_pace_ms``), and the share of CPU
 time the host took meanwhile (``bench_engine.stolen_share``).
 """
@@ -59,6 +60,12 @@ def hardest_fill(folder: Path, bars: int) -> dict:
             "bars_mended_past_the_search_budget": [plan.mended, again.mended]}
 
 
+def compiled_hardest_fill(folder: Path, bars: int) -> dict:
+    """``hardest_fill`` with the layer steps' compiled loops loaded (``core.kernels``)."""
+    from core import kernels
+    return hardest_fill(folder, bars) if kernels.wait_until_loaded() else {}
+
+
 def main() -> None:
     argv = sys.argv[1:]
     get = lambda flag, default: int(argv[argv.index(flag) + 1]) if flag in argv else default
@@ -83,7 +90,9 @@ def main() -> None:
                       "cached_runs_s": seconds[1:],
                       "peak_rss_mb_of_any_run": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
                       "last_output": done.stdout.strip().splitlines()[0],
-                      "hardest_fill": hardest_fill(folder, bars), "machine_pace_ms_after": machine_pace_ms(),
+                      "hardest_fill": hardest_fill(folder, bars),
+                      "hardest_fill_with_compiled_loops": compiled_hardest_fill(folder, bars),
+                      "machine_pace_ms_after": machine_pace_ms(),
                       "cpu_time_stolen_by_the_host": stolen_share(counters, cpu_counters())}, indent=2))
 
 
