@@ -12,14 +12,15 @@
 - ``unlisted_bound``: the bound on the joins no list holds, one pass each way over the sources
   sorted by their floors, not a dozen array operations of a few microseconds each.
 - ``join_costs``: exact C_connect of pairs (a pinned segment's joins out and in, the joins a
-  step computes exactly) in one pass, not through [n, L, 3] temporaries (five times faster).
+  step computes exactly) in one pass, not through [n, L, 3] temporaries (nine times faster).
 - ``pushed_row``: a bounded step from a few sources (most steps of the repetition search) in
   one call, not a dozen numpy calls of a few microseconds each.
 
 numba (installed with librosa) compiles them once into its on-disk cache, but loading numba
 takes about 0.6 s of a new process, more than a one-off ``choreo generate`` gains: so a
 long-lived process asks for them (the studio once it is up, ``load_in_background``), and until
-they are loaded the numpy code of ``core.transitions`` runs. Both give the same rows to the bit.
+they are loaded the numpy code of ``core.transitions`` runs. Both give the same rows to the bit
+(the exact joins to float32 rounding: their float64 sums run in another order).
 """
 from __future__ import annotations
 
