@@ -1,4 +1,4 @@
-"""Compiled loops for the layer steps where a loop does better than numpy.
+"""Compiled loops where a loop does better than numpy: the layer steps, and forward kinematics.
 
 - ``least_per_sorted_row``: a lower-bound row reads every segment's own list of cheapest joins
   in ([M, depth] gathers), though a list sorted by join cost can stop at the first join that,
@@ -15,11 +15,14 @@
   step computes exactly) in one pass, not through [n, L, 3] temporaries (nine times faster).
 - ``pushed_row``: a bounded step from a few sources (most steps of the repetition search) in
   one call, not a dozen numpy calls of a few microseconds each.
+- ``world_transforms``: forward kinematics frame by frame and joint by joint, not a dozen array
+  operations per depth of the skeleton (ten times faster over a dance: the stitcher, the foot
+  clean-up and the viewport's joint positions run it on every re-stitch).
 
 numba (installed with librosa) compiles them once into its on-disk cache, but loading numba
 takes about 0.6 s of a new process, more than a one-off ``choreo generate`` gains: so a
 long-lived process asks for them (the studio once it is up, ``load_in_background``), and until
-they are loaded the numpy code of ``core.transitions`` runs. Both give the same rows to the bit
+they are loaded the numpy code of ``core.transitions`` and ``core.motion.kinematics`` runs. Both give the same rows to the bit
 (the exact joins to float32 rounding: their float64 sums run in another order).
 """
 from __future__ import annotations
@@ -37,6 +40,7 @@ _least_grouped: Callable | None = None
 _least_into: Callable | None = None
 _unlisted: Callable | None = None
 _join_costs: Callable | None = None
+_world: Callable | None = None
 _pushed: Callable | None = None
 _loading: threading.Thread | None = None
 
@@ -121,6 +125,33 @@ def _compile() -> tuple[Callable, ...]:
             out[i] = 1.0 / (total * total)
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def world(rotations, offsets, parents, quats, positions):
+        for t in range(rotations.shape[0]):
+            for j in range(rotations.shape[1]):
+                x, y, z, w = rotations[t, j, 0], rotations[t, j, 1], rotations[t, j, 2], rotations[t, j, 3]
+                n = np.sqrt(x * x + y * y + z * z + w * w)
+                if n > 0:
+                    x, y, z, w = x / n, y / n, z / n, w / n
+                else:  # no rotation stored: the identity
+                    x, y, z, w = 0.0, 0.0, 0.0, 1.0
+                vx, vy, vz = offsets[t, j, 0], offsets[t, j, 1], offsets[t, j, 2]
+                p = parents[j]
+                if p < 0:
+                    quats[t, j, 0], quats[t, j, 1], quats[t, j, 2], quats[t, j, 3] = x, y, z, w
+                    positions[t, j, 0], positions[t, j, 1], positions[t, j, 2] = vx, vy, vz
+                    continue
+                # the products of core.motion.kinematics, term for term
+                ax, ay, az, aw = quats[t, p, 0], quats[t, p, 1], quats[t, p, 2], quats[t, p, 3]
+                quats[t, j, 0] = aw * x + ax * w + ay * z - az * y
+                quats[t, j, 1] = aw * y - ax * z + ay * w + az * x
+                quats[t, j, 2] = aw * z + ax * y - ay * x + az * w
+                quats[t, j, 3] = aw * w - ax * x - ay * y - az * z
+                tx, ty, tz = 2 * (ay * vz - az * vy), 2 * (az * vx - ax * vz), 2 * (ax * vy - ay * vx)
+                positions[t, j, 0] = positions[t, p, 0] + (vx + aw * tx + ay * tz - az * ty)
+                positions[t, j, 1] = positions[t, p, 1] + (vy + aw * ty + az * tx - ax * tz)
+                positions[t, j, 2] = positions[t, p, 2] + (vz + aw * tz + ax * ty - ay * tx)
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
     def pushed(cost, sources, succ, succ_weight, within, needed, complete):
         M, D = len(cost), succ.shape[1]
         best = np.full(M, np.inf, np.float32)
@@ -152,6 +183,7 @@ def _compile() -> tuple[Callable, ...]:
     least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
     least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
     unlisted(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe, np.zeros(0, np.intp), probe.copy())
+    world(np.zeros((1, 1, 4)), np.zeros((1, 1, 3)), -np.ones(1, np.intp), np.empty((1, 1, 4)), np.empty((1, 1, 3)))
     unit = np.zeros((1, 1, 3))
     join_costs(unit, unit, unit, unit, np.zeros(1, np.intp), np.zeros(1, np.intp), np.ones(1), 0.0, 1.0, probe.copy(),
                0, 1)
@@ -160,13 +192,13 @@ def _compile() -> tuple[Callable, ...]:
                    starts, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, least_grouped, least_into, unlisted, join_costs, pushed
+    return least_sorted, least_grouped, least_into, unlisted, join_costs, world, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _pushed
+    global _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed
     try:
-        _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _pushed = _compile()
+        _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed = _compile()
     except Exception as error:  # numba missing or broken: numpy reads every row whole
         log.info("the compiled layer-step loops are not available (%s); numpy reads the rows", error)
 
@@ -274,6 +306,23 @@ def join_costs(units: list[np.ndarray], a: np.ndarray, b: np.ndarray, link_weigh
         return False
     loop(*units, a, b, link_weights, still, eps, out, i0, i1)
     return True
+
+
+def world_transforms(rotations: np.ndarray, offsets: np.ndarray, parents: np.ndarray):
+    """World quaternions [T, J, 4] and positions [T, J, 3] of every joint, as
+    ``core.motion.kinematics.forward_kinematics`` computes them (the same products in the same
+    order, so to the bit), or None until the compiled loop is loaded.
+
+    rotations [T, J, 4] float64 local quaternions (x, y, z, w), offsets [T, J, 3] float64,
+    parents [J] intp, every parent before its children (-1: a root).
+    """
+    loop = _world
+    if loop is None:
+        return None
+    T, J = rotations.shape[:2]
+    quats, positions = np.empty((T, J, 4)), np.empty((T, J, 3))
+    loop(rotations, offsets, parents, quats, positions)
+    return quats, positions
 
 
 _NO_JOINS = np.zeros(0, np.intp)

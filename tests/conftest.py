@@ -120,4 +120,5 @@ def loops(request, monkeypatch):
         monkeypatch.setattr(kernels, "_least_into", None)
         monkeypatch.setattr(kernels, "_unlisted", None)
         monkeypatch.setattr(kernels, "_join_costs", None)
+        monkeypatch.setattr(kernels, "_world", None)
         monkeypatch.setattr(kernels, "_pushed", None)

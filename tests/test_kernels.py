@@ -53,6 +53,7 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
     monkeypatch.setattr(kernels, "_least_into", None)
     monkeypatch.setattr(kernels, "_unlisted", None)
     monkeypatch.setattr(kernels, "_join_costs", None)
+    monkeypatch.setattr(kernels, "_world", None)
     row = np.zeros(2, np.float32)
     assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
                                             np.ones((2, 2), np.float32), row, 0, 2)
@@ -64,6 +65,7 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
                                   np.ones(2, np.float32), None) is None
     units = [np.zeros((3, 2, 3))] * 4
     assert not kernels.join_costs(units, np.zeros(2, np.intp), np.ones(2, np.intp), np.ones(2), 1e-12, 0.05, row, 0, 2)
+    assert kernels.world_transforms(np.zeros((1, 1, 4)), np.zeros((1, 1, 3)), -np.ones(1, np.intp)) is None
     assert (row == 0).all()
 
 
@@ -194,3 +196,18 @@ def test_join_costs_are_the_definitions_to_float32_rounding(loaded):
     expected = connect_cost_units(*(u[i] for u, i in zip(units, (a, a, b, b)))).astype(np.float32)
     np.testing.assert_allclose(out, expected, rtol=1e-6)
     assert out[-2] == np.float32(1 / EPS ** 2)
+
+
+def test_world_transforms_are_the_numpy_codes_to_the_bit(loaded, demo_library, monkeypatch):
+    """A demo dance (its 21 joints, seven deep) and the same dance with a rotation stored as
+    zeros: the compiled loop's world quaternions and positions are numpy's, to the bit."""
+    from core.motion.kinematics import forward_kinematics
+    from core.motion.skeleton import Motion
+    dance = demo_library.dances[0].motion
+    motion = Motion(dance.skeleton, dance.fps, dance.rotations[:200].copy(), dance.translations[:200].copy())
+    motion.rotations[5, 3] = 0.0
+    compiled = forward_kinematics(motion)
+    monkeypatch.setattr(kernels, "_world", None)
+    by_numpy = forward_kinematics(motion)
+    for a, b in zip(compiled, by_numpy):
+        np.testing.assert_array_equal(a, b)

@@ -7,6 +7,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .. import kernels
 from .skeleton import Motion, Skeleton
 
 
@@ -49,6 +50,10 @@ def forward_kinematics(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     arithmetic for the clips the stitcher measures)."""
     T, J = motion.n_frames, motion.skeleton.n_joints
     parents = np.asarray(motion.skeleton.parents)
+    compiled = kernels.world_transforms(np.ascontiguousarray(motion.rotations, float),
+                                        np.ascontiguousarray(motion.translations, float), parents.astype(np.intp))
+    if compiled is not None:
+        return compiled
     local = np.asarray(motion.rotations, float).transpose(2, 1, 0).copy()  # [4, J, T]
     norm = np.sqrt((local * local).sum(axis=0))
     local = np.where(norm > 0, local / np.where(norm > 0, norm, 1.0), np.array([0.0, 0.0, 0.0, 1.0])[:, None, None])
