@@ -310,10 +310,14 @@ def cmd_demo(args) -> None:
     from resources.demo import demo_song
     if args.prepare:
         # what the studio's first launch needs, into the cache: the library with its joins,
-        # the song's analysis and the librosa/numba functions compiled (they cache on disk)
+        # the song's analysis and the librosa/numba functions compiled (they cache on disk),
+        # the studio's own compiled loops among them (a few seconds the first time)
+        from . import kernels
         from .project import Project
+        kernels.load_in_background()
         _load_lib(None)
         Project(song_path=str(demo_song())).compute_plan()
+        kernels.wait_until_loaded()
         print("the demo is ready")
         return
     out = Path(args.out)
