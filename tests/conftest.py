@@ -108,17 +108,19 @@ def window(qtbot, demo_library):
     w.deleteLater()
 
 
+@pytest.fixture
+def unloaded(monkeypatch):
+    """``core.kernels`` as before its compiled loops are loaded (the numpy code runs)."""
+    from core import kernels
+    for name in ("_least_sorted", "_least_grouped", "_least_into", "_unlisted", "_join_costs", "_world", "_pushed"):
+        monkeypatch.setattr(kernels, name, None)
+
+
 @pytest.fixture(params=["compiled", "numpy"])
-def loops(request, monkeypatch):
+def loops(request):
     """The layer steps with the compiled loops loaded (``core.kernels``), or before they are."""
     from core import kernels
     if request.param == "compiled":
         assert kernels.wait_until_loaded()
     else:
-        monkeypatch.setattr(kernels, "_least_sorted", None)
-        monkeypatch.setattr(kernels, "_least_grouped", None)
-        monkeypatch.setattr(kernels, "_least_into", None)
-        monkeypatch.setattr(kernels, "_unlisted", None)
-        monkeypatch.setattr(kernels, "_join_costs", None)
-        monkeypatch.setattr(kernels, "_world", None)
-        monkeypatch.setattr(kernels, "_pushed", None)
+        request.getfixturevalue("unloaded")

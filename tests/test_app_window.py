@@ -16,13 +16,14 @@ def test_opens_on_the_demo_ready_to_play(window):
     assert "audio" in window.audio_label.text()
 
 
-def test_once_the_first_dance_is_made_the_studio_loads_the_layer_steps_compiled_loop(demo_library, qtbot, monkeypatch):
+def test_once_the_first_dance_is_made_the_studio_loads_the_layer_steps_compiled_loop(demo_library, qtbot, monkeypatch,
+                                                                                     request):
     from app.main import make_project
     from app.window import MainWindow
     from core import kernels
     kernels.wait_until_loaded()  # whatever loaded it before this test, then as a new process finds it
     monkeypatch.setattr(kernels, "_loading", None)
-    monkeypatch.setattr(kernels, "_least_sorted", None)
+    request.getfixturevalue("unloaded")
     w = MainWindow(make_project(None))
     qtbot.addWidget(w)
     w.show()

@@ -47,13 +47,7 @@ def test_with_every_source_unreachable_the_row_is_its_start(loaded):
     np.testing.assert_array_equal(row, [1.0, np.inf])
 
 
-def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
-    monkeypatch.setattr(kernels, "_least_sorted", None)
-    monkeypatch.setattr(kernels, "_least_grouped", None)
-    monkeypatch.setattr(kernels, "_least_into", None)
-    monkeypatch.setattr(kernels, "_unlisted", None)
-    monkeypatch.setattr(kernels, "_join_costs", None)
-    monkeypatch.setattr(kernels, "_world", None)
+def test_before_the_loop_is_loaded_nothing_is_read(unloaded):
     row = np.zeros(2, np.float32)
     assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
                                             np.ones((2, 2), np.float32), row, 0, 2)
@@ -66,6 +60,8 @@ def test_before_the_loop_is_loaded_nothing_is_read(monkeypatch):
     units = [np.zeros((3, 2, 3))] * 4
     assert not kernels.join_costs(units, np.zeros(2, np.intp), np.ones(2, np.intp), np.ones(2), 1e-12, 0.05, row, 0, 2)
     assert kernels.world_transforms(np.zeros((1, 1, 4)), np.zeros((1, 1, 3)), -np.ones(1, np.intp)) is None
+    assert kernels.pushed_row(np.ones(2, np.float32), np.arange(2), np.zeros((2, 1), np.int32), np.ones((2, 1), np.float32),
+                              np.ones(2, np.float32), None, False) is None
     assert (row == 0).all()
 
 
