@@ -199,8 +199,8 @@ def _load() -> None:
     global _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed
     try:
         _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed = _compile()
-    except Exception as error:  # numba missing or broken: numpy reads every row whole
-        log.info("the compiled layer-step loops are not available (%s); numpy reads the rows", error)
+    except Exception as error:  # numba missing or broken: the numpy code runs
+        log.info("the compiled loops are not available (%s); the numpy code runs instead", error)
 
 
 def load_in_background() -> None:
