@@ -207,3 +207,15 @@ def test_world_transforms_are_the_numpy_codes_to_the_bit(loaded, demo_library, m
     by_numpy = forward_kinematics(motion)
     for a, b in zip(compiled, by_numpy):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["perfume/A_test.bvh", "bandai/dataset-1_dance-short_normal_001.bvh"])
+def test_world_transforms_of_real_captures_are_the_numpy_codes_to_the_bit(loaded, shared_bvh_dir, monkeypatch, name):
+    """Two real captures of other skeletons and conventions (``../shared/data/bvh``), read whole."""
+    from core.motion.bvh import read_bvh
+    from core.motion.kinematics import forward_kinematics
+    motion = read_bvh(shared_bvh_dir / name)
+    compiled = forward_kinematics(motion)
+    monkeypatch.setattr(kernels, "_world", None)
+    for a, b in zip(compiled, forward_kinematics(motion)):
+        np.testing.assert_array_equal(a, b)
