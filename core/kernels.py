@@ -4,6 +4,10 @@
   in ([M, depth] gathers), though a list sorted by join cost can stop at the first join that,
   even from the cheapest source, cannot lower what the row holds (about half of them on real
   capture, so a row takes half the time; where costs spread widely, nearly all: a fifth less).
+- ``least_from_sources``: the joins out of a few sources into the segments whose own lists hold
+  them (``TransitionGraph.own_by_source``), so that a lower-bound row first reads those of its
+  cheapest sources, after which a list can stop at the first join that even the dearest of the
+  rest cannot lower: on real capture a row then reads about a tenth of its joins.
 - ``least_per_group_rows``: a layer step's first stage (every segment's listed joins in, grouped
   by segment) read in one pass, not gathered into a temporary and reduced (a third faster).
 - ``least_into_targets``: the same for the targets a step's later stage reads (a part of their
@@ -37,6 +41,7 @@ log = logging.getLogger("choreo")
 # the compiled loops, once loaded
 _least_sorted: Callable | None = None
 _least_grouped: Callable | None = None
+_least_from: Callable | None = None
 _least_into: Callable | None = None
 _unlisted: Callable | None = None
 _join_costs: Callable | None = None
@@ -50,16 +55,39 @@ def _compile() -> tuple[Callable, ...]:
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def least_sorted(cost, least_cost, src, weight, row, r0, r1):
+        n = src.shape[1]
         for b in range(r0, r1):
-            low = row[b]
-            for j in range(src.shape[1]):
-                w = weight[b, j]
-                if w + least_cost >= low:  # float32 as numpy adds: no later join can lower it
+            # four running minima, tested for the stop every eight joins: each minimum waits on the
+            # one before, so a single one ran at half the speed (the few joins read past the stop
+            # cannot lower the least)
+            l0 = l1 = l2 = l3 = row[b]
+            j = 0
+            while j + 8 <= n:
+                if weight[b, j] + least_cost >= min(min(l0, l1), min(l2, l3)):  # float32 as numpy adds
                     break
-                v = cost[src[b, j]] + w
-                if v < low:
-                    low = v
+                l0 = min(l0, cost[src[b, j]] + weight[b, j])
+                l1 = min(l1, cost[src[b, j + 1]] + weight[b, j + 1])
+                l2 = min(l2, cost[src[b, j + 2]] + weight[b, j + 2])
+                l3 = min(l3, cost[src[b, j + 3]] + weight[b, j + 3])
+                l0 = min(l0, cost[src[b, j + 4]] + weight[b, j + 4])
+                l1 = min(l1, cost[src[b, j + 5]] + weight[b, j + 5])
+                l2 = min(l2, cost[src[b, j + 6]] + weight[b, j + 6])
+                l3 = min(l3, cost[src[b, j + 7]] + weight[b, j + 7])
+                j += 8
+            low = min(min(l0, l1), min(l2, l3))
+            while j < n and weight[b, j] + least_cost < low:  # no later join can lower it
+                low = min(low, cost[src[b, j]] + weight[b, j])
+                j += 1
             row[b] = low
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def least_from(cost, sources, starts, target, weight, row):
+        for a in sources:
+            c = cost[a]
+            for e in range(starts[a], starts[a + 1]):
+                v = c + weight[e]
+                if v < row[target[e]]:
+                    row[target[e]] = v
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def least_grouped(cost, src, weight, starts, row, g0, g1):
@@ -182,6 +210,7 @@ def _compile() -> tuple[Callable, ...]:
     probe = np.zeros(1, np.float32)
     least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
     least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
+    least_from(probe, np.zeros(1, np.intp), np.zeros(2, np.intp), np.zeros(1, np.int32), probe, probe.copy())
     unlisted(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe, np.zeros(0, np.intp), probe.copy())
     world(np.zeros((1, 1, 4)), np.zeros((1, 1, 3)), -np.ones(1, np.intp), np.empty((1, 1, 4)), np.empty((1, 1, 3)))
     unit = np.zeros((1, 1, 3))
@@ -192,13 +221,13 @@ def _compile() -> tuple[Callable, ...]:
                    starts, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, least_grouped, least_into, unlisted, join_costs, world, pushed
+    return least_sorted, least_grouped, least_from, least_into, unlisted, join_costs, world, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed
+    global _least_sorted, _least_grouped, _least_from, _least_into, _unlisted, _join_costs, _world, _pushed
     try:
-        _least_sorted, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed = _compile()
+        _least_sorted, _least_grouped, _least_from, _least_into, _unlisted, _join_costs, _world, _pushed = _compile()
     except Exception as error:  # numba missing or broken: the numpy code runs
         log.info("the compiled loops are not available (%s); the numpy code runs instead", error)
 
@@ -237,6 +266,21 @@ def least_per_sorted_row(cost: np.ndarray, least_cost: np.float32, src: np.ndarr
     if loop is None:
         return False
     loop(cost, least_cost, src, weight, row, r0, r1)
+    return True
+
+
+def least_from_sources(cost: np.ndarray, sources: np.ndarray, joins: tuple[np.ndarray, np.ndarray, np.ndarray],
+                       row: np.ndarray) -> bool:
+    """row[b] = min(row[b], cost[a] + w) over the ``joins`` (a, b, w) out of each a of ``sources``,
+    in place; False, the row untouched, until the compiled loop is loaded.
+
+    cost [M] float32, sources [A] intp, joins grouped by source (starts [M + 1] intp: a's from
+    starts[a] to starts[a + 1], target [E] int32, weight [E] float32), row [G] float32.
+    """
+    loop = _least_from
+    if loop is None:
+        return False
+    loop(cost, sources, *joins, row)
     return True
 
 

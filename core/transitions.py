@@ -69,6 +69,10 @@ PARALLEL_JOINS = 1 << 21
 # the compiled loops compute rather than wait on memory, so they gain on two cores from far fewer
 # joins: past a thread's hand-off (about 60 us here, some 100,000 joins of theirs)
 PARALLEL_COMPILED_JOINS = 1 << 18
+# a lower-bound row reads every own-list join out of this share of its cheapest sources first:
+# the lists then stop at the first join that even the dearest of the rest cannot lower (on real
+# capture about 30 joins read of a segment's 256, against 100 to 250 from the cheapest alone)
+PUSHED_SHARE = 1 / 20
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
 _step_pool: ThreadPoolExecutor | None = None
@@ -119,17 +123,19 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
 
 
 def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhile: Callable | None = None,
-                  meanwhile_joins: int = 0, start: np.ndarray | None = None):
+                  meanwhile_joins: int = 0, start: np.ndarray | None = None, least: float | None = None):
     """min over j of cost[src[b, j]] + weight[b, j] for each row b of src, weight [G, n]; long
     inputs split by rows over every core. With ``meanwhile``, (that, meanwhile()): the call, about
     ``meanwhile_joins`` joins of work, runs on this thread, which reads fewer rows for it.
 
     With ``start`` [G], each row of ``weight`` ascending: the least of start[b] and that, read by
     the compiled loop where it is loaded (``core.kernels``: a row only as far as a join could
-    lower it), else whole.
+    lower it, from a source costing at least ``least``: min(cost) unless start[b] holds every
+    join from the sources that cost less), else whole.
     """
     out = None if start is None else np.array(start, np.float32)
-    least = None if start is None else np.float32(np.min(cost))
+    if start is not None:
+        least = np.float32(np.min(cost) if least is None else least)
     parallel = PARALLEL_COMPILED_JOINS if out is not None and kernels.loaded() else PARALLEL_JOINS
 
     def part(r0: int, r1: int) -> np.ndarray:
@@ -315,6 +321,23 @@ class TransitionGraph:
             return np.ascontiguousarray(self.pred[:, :depth], np.intp), self.succ_cost[:, :depth] >= into
         return self._derived(f"own-{depth}", ("src", "extra"), make,
                              lambda src, extra: src.shape == extra.shape == (M, depth) and src.dtype == np.intp)
+
+    def own_by_source(self, depth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joins of the own lists of ``own_lists(depth)`` grouped by source: starts [M + 1],
+        then of each A from starts[A] to starts[A + 1] the B whose list holds A (target, int32,
+        ascending) and C_connect(A, B) (``_derived``)."""
+        M = self.n_segments
+
+        def make() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            src = self.pred[:, :depth].ravel()
+            # numpy sorts 16-bit integers stably by radix, in linear time: five times faster
+            place = np.argsort(src.astype(np.uint16) if M <= 1 << 16 else src, kind="stable")
+            starts = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=M))]).astype(np.intp)
+            return starts, (place // depth).astype(np.int32), np.take(self.pred_cost[:, :depth].ravel(), place)
+        return self._derived(f"own-by-source-{depth}", ("starts", "target", "cost"), make,
+                             lambda starts, target, cost: len(starts) == M + 1
+                             and len(target) == len(cost) == M * depth == starts[-1]
+                             and starts.dtype == np.intp and target.dtype == np.int32)
 
     def _derived(self, name: str, fields: tuple[str, ...], make: Callable[[], tuple], valid: Callable[..., bool]):
         """The arrays ``make()`` derives from the graph (named ``fields``), made once per graph; a
@@ -589,6 +612,7 @@ class DeepJoins(ListedJoins):
         self.extra_src, self.extra_starts, cost = graph.in_edges(depth, own=False)
         self.extra_weight = (beta * cost).astype(np.float32, copy=False)
         self.with_extras = np.flatnonzero(np.diff(self.extra_starts))  # B that any A lists without B listing it
+        self._graph, self._beta, self._by_source = graph, beta, None
         # the successor lists, to read the extras forward from a few sources
         self.succ = graph.succ[:, :depth]
         self.succ_weight = (beta * graph.succ_cost[:, :depth]).astype(np.float32, copy=False)
@@ -596,6 +620,14 @@ class DeepJoins(ListedJoins):
     @property
     def n_joins(self) -> int:
         return self.own_src.size + len(self.extra_src)
+
+    def own_by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The own lists' joins grouped by source (``TransitionGraph.own_by_source``) with their
+        weights (as ``own_weight``'s, to the bit): made when first asked."""
+        if self._by_source is None:
+            starts, target, cost = self._graph.own_by_source(self.own_src.shape[1])
+            self._by_source = starts, target, (self._beta * cost).astype(np.float32, copy=False)
+        return self._by_source
 
     def minimum(self, cost: np.ndarray, targets: np.ndarray, skip: int = 0) -> np.ndarray:
         """The least cost[A] + w(A, B) over the listed in-edges of each of ``targets``, less its
@@ -639,9 +671,16 @@ class DeepJoins(ListedJoins):
             low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None),
                                        meanwhile_joins)
             return low, self.own_src.size, other
-        # from the bound, which the own lists' joins past their first few rarely lower
+        # from the bound, which the own lists' joins past their first few rarely lower, and the
+        # joins out of the cheapest sources: the rest of a list is then read only as far as a
+        # join from the dearer sources could lower it
+        start, least = self.bound(cost), None
+        if kernels.loaded():
+            n = min(int(PUSHED_SHARE * len(cost)), len(cost) - 1)
+            least = np.partition(cost, n)[n]
+            kernels.least_from_sources(cost, np.flatnonzero(cost < least), self.own_by_source(), start)
         low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None), meanwhile_joins,
-                                   start=self.bound(cost))
+                                   start=start, least=least)
         reach = np.max(low.astype(np.float64) - self.floor_in)  # float64: the differences exact
         sources = np.flatnonzero(cost < reach)
         if len(sources) * self.succ.shape[1] > len(self.extra_src):  # most would: by target

@@ -394,6 +394,23 @@ def test_a_cached_graphs_grouped_joins_and_own_lists_are_kept_with_it_and_a_dama
     np.testing.assert_allclose(LayerRelaxer(cached_graph(f, k=6, deep=12), 0.5).relax(cost), exact, rtol=1e-6)
 
 
+@pytest.mark.parametrize("cached", [False, True])
+def test_the_own_lists_grouped_by_source_hold_each_join_once_as_the_lists_do(cached):
+    """Every entry src[B, j] = A of the own lists, as (A, B, C_connect(A, B)), once, under A, the
+    B ascending; kept with a cached graph (a later run reads the same)."""
+    f = random_library(300, seed=10).features
+    graph = cached_graph(f, k=6, deep=12) if cached else build_graph(f, k=6, deep=12)
+    if cached:
+        graph = cached_graph(f, k=6, deep=12)  # as a later run opens it
+    starts, target, cost = graph.own_by_source(12)
+    src = graph.own_lists(12)[0]
+    expected = sorted((int(a), b, float(graph.pred_cost[b, j])) for b in range(300) for j, a in enumerate(src[b]))
+    got = [(a, int(b), float(c)) for a in range(300) for b, c in zip(target[starts[a]:starts[a + 1]],
+                                                                     cost[starts[a]:starts[a + 1]])]
+    assert got == expected
+    assert target.dtype == np.int32 and len(np.unique(np.diff(starts))) > 1  # some sources in more lists than others
+
+
 def test_building_the_graph_can_be_cancelled():
     f = random_library(600, seed=10).features
     with pytest.raises(Cancelled):
