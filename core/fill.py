@@ -975,19 +975,15 @@ class RunTables:
         if not bars:  # the exact rows from the other end reach bar i: its optimum is known
             cost = float(np.min(here + (self.leave_at(i) if direction > 0 else self.arrive[i])))
         else:
-            low = high = exact
             # the unbanned listed paths may pass a ban: banned tables read no kept listed rows
             lower, listed = ({}, {}) if kept is None else (kept.lower, {} if self.banned or not own_row else kept.listed)
-            for p, node in zip(bars, nodes):
-                q = self.first + p
-                if q not in lower and q not in listed:
-                    low, high = step.bracket(node + low, node + high)
-                else:
-                    low = lower[q] if q in lower else step.lower(node + low)
-                    high = listed[q] if q in listed else step.listed(node + high)
+            bar_of = [self.first + p for p in bars]
+            lows, highs = step.bound_chains(exact, nodes, [lower.get(q) for q in bar_of], [listed.get(q) for q in bar_of])
+            for p, q, low, high in zip(bars, bar_of, lows, highs):
                 if kept is not None and own_row and not self.banned:
                     lower[q], listed[q] = low, high
                 rows[p] = low
+            high = highs[-1]
             self.exact_bounds = (dict(self.ahead), dict(self.behind))
             walk = list(bars)[::-1][1:] + [known]  # the bars after i, in walking order
             # the walk runs toward ``known``, against the rows: over the other step's graph

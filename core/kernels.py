@@ -1,13 +1,12 @@
 """Compiled loops where a loop does better than numpy: the layer steps, and forward kinematics.
 
-- ``least_per_sorted_row``: a lower-bound row reads every segment's own list of cheapest joins
-  in ([M, depth] gathers), though a list sorted by join cost can stop at the first join that,
-  even from the cheapest source, cannot lower what the row holds (about half of them on real
-  capture, so a row takes half the time; where costs spread widely, nearly all: a fifth less).
-- ``least_from_sources``: the joins out of a few sources into the segments whose own lists hold
-  them (``TransitionGraph.own_by_source``), so that a lower-bound row first reads those of its
-  cheapest sources, after which a list can stop at the first join that even the dearest of the
-  rest cannot lower: on real capture a row then reads about a tenth of its joins.
+- ``lower_bound_row``: a lower-bound row, in one call, not a dozen array operations. It reads
+  every segment's own list of cheapest joins in, which numpy reads whole ([M, depth] gathers),
+  though a list sorted by join cost can stop at the first join that cannot lower what the row
+  holds. The loop first reads every own-list join out of the row's cheapest sources (the lists
+  grouped by source, ``TransitionGraph.own_by_source``), so that a list stops at the first join
+  that even the dearest of the rest cannot lower: on real capture it reads about a tenth of
+  the lists, against a half stopping at the cheapest source's.
 - ``least_per_group_rows``: a layer step's first stage (every segment's listed joins in, grouped
   by segment) read in one pass, not gathered into a temporary and reduced (a third faster).
 - ``least_into_targets``: the same for the targets a step's later stage reads (a part of their
@@ -42,6 +41,7 @@ log = logging.getLogger("choreo")
 _least_sorted: Callable | None = None
 _least_grouped: Callable | None = None
 _least_from: Callable | None = None
+_lower: Callable | None = None
 _least_into: Callable | None = None
 _unlisted: Callable | None = None
 _join_costs: Callable | None = None
@@ -136,6 +136,35 @@ def _compile() -> tuple[Callable, ...]:
             row[t] = min(below, high[s]) if s < n else below
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def lower(cost, n_cheap, by_floor_out, floor_out_sorted, split, floor_in, out_starts, out_target, out_weight,
+              src, weight, succ, succ_weight, succ_extra, extra_src, extra_weight, extra_starts, with_extras, row):
+        unlisted(cost, by_floor_out, floor_out_sorted, split, floor_in, np.arange(len(row)), row)
+        least = np.partition(cost, n_cheap)[n_cheap]
+        least_from(cost, np.flatnonzero(cost < least), out_starts, out_target, out_weight, row)
+        least_sorted(cost, least, src, weight, row, 0, len(row))
+        # an extra join into b costs at least floor_in[b] (b's own list lacks it): only sources
+        # under the largest row[b] - floor_in[b] can lower any entry (float64: the differences exact)
+        reach = -np.inf
+        for b in range(len(row)):
+            reach = max(reach, np.float64(row[b]) - np.float64(floor_in[b]))
+        n_sources = 0
+        for a in range(len(cost)):
+            n_sources += cost[a] < reach
+        if n_sources * succ.shape[1] > len(extra_src):  # most would: by target
+            for b in with_extras:
+                for e in range(extra_starts[b], extra_starts[b + 1]):
+                    row[b] = min(row[b], cost[extra_src[e]] + extra_weight[e])
+            return -1
+        pushed = 0
+        for a in range(len(cost)):
+            if cost[a] < reach:
+                for j in range(succ.shape[1]):
+                    if succ_extra[a, j]:
+                        row[succ[a, j]] = min(row[succ[a, j]], cost[a] + succ_weight[a, j])
+                        pushed += 1
+        return pushed
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
     def join_costs(x, ra, e, rb, a, b, link_weights, still, eps, out, i0, i1):
         for i in range(i0, i1):
             p, q = a[i], b[i]
@@ -212,6 +241,9 @@ def _compile() -> tuple[Callable, ...]:
     least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
     least_from(probe, np.zeros(1, np.intp), np.zeros(2, np.intp), np.zeros(1, np.int32), probe, probe.copy())
     unlisted(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe, np.zeros(0, np.intp), probe.copy())
+    one, none = np.zeros(1, np.intp), np.zeros(2, np.intp)
+    lower(probe, 0, one, probe, one, probe, none, np.zeros(1, np.int32), probe, one.reshape(1, 1), probe.reshape(1, 1),
+          np.zeros((1, 1), np.int32), probe.reshape(1, 1), np.zeros((1, 1), np.bool_), one, probe, none, one, probe.copy())
     world(np.zeros((1, 1, 4)), np.zeros((1, 1, 3)), -np.ones(1, np.intp), np.empty((1, 1, 4)), np.empty((1, 1, 3)))
     unit = np.zeros((1, 1, 3))
     join_costs(unit, unit, unit, unit, np.zeros(1, np.intp), np.zeros(1, np.intp), np.ones(1), 0.0, 1.0, probe.copy(),
@@ -221,13 +253,14 @@ def _compile() -> tuple[Callable, ...]:
                    starts, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, least_grouped, least_from, least_into, unlisted, join_costs, world, pushed
+    return least_sorted, least_grouped, least_from, lower, least_into, unlisted, join_costs, world, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _least_grouped, _least_from, _least_into, _unlisted, _join_costs, _world, _pushed
+    global _least_sorted, _least_grouped, _least_from, _lower, _least_into, _unlisted, _join_costs, _world, _pushed
     try:
-        _least_sorted, _least_grouped, _least_from, _least_into, _unlisted, _join_costs, _world, _pushed = _compile()
+        (_least_sorted, _least_grouped, _least_from, _lower, _least_into, _unlisted, _join_costs, _world,
+         _pushed) = _compile()
     except Exception as error:  # numba missing or broken: the numpy code runs
         log.info("the compiled loops are not available (%s); the numpy code runs instead", error)
 
@@ -254,34 +287,30 @@ def loaded() -> bool:
     return _least_sorted is not None
 
 
-def least_per_sorted_row(cost: np.ndarray, least_cost: np.float32, src: np.ndarray, weight: np.ndarray,
-                         row: np.ndarray, r0: int, r1: int) -> bool:
-    """row[b] = min(row[b], min over j of cost[src[b, j]] + weight[b, j]) for the rows b in [r0, r1),
-    in place, each row of ``weight`` ascending and ``least_cost`` = min(cost); False, the row
-    untouched, until the compiled loop is loaded.
+def lower_bound_row(cost: np.ndarray, n_cheap: int, floors: tuple, by_source: tuple, own: tuple, succ: tuple,
+                    extras: tuple) -> tuple[np.ndarray, int] | None:
+    """[M] min over the listed joins into each b (its own list and the extra joins into it) of
+    cost[a] + w and the bound on the joins no list holds, as ``core.transitions.DeepJoins.lower``
+    reads it (to the bit), in one call; and how many extra joins it read from their sources (-1:
+    every extra join, by target). None until the compiled loop is loaded.
 
-    cost [M] float32, src [G, n] intp, weight [G, n] float32, row [G] float32, all C-contiguous.
+    The own lists are read from the bound and from every own-list join of the ``n_cheap``
+    cheapest sources, each only as far as a join from a dearer source
+    could lower its entry; the extra joins from the sources that can lower some entry.
+
+    cost [M] float32; floors (by_floor_out, floor_out_sorted, split, floor_in) as
+    ``unlisted_bound`` reads them; by_source the own lists' joins grouped by source (starts [M + 1]
+    intp: a's from starts[a] to starts[a + 1], target [E] int32, weight [E] float32);
+    own (src [M, n] intp, weight [M, n] float32, rows ascending); succ (succ [M, D] int32, weight
+    [M, D] float32, extra [M, D] bool: the successor joins that are extra); extras (src [E] intp,
+    weight [E] float32, starts [M + 1] intp, with [W] intp: the b with any), grouped by target.
     """
-    loop = _least_sorted
+    loop = _lower
     if loop is None:
-        return False
-    loop(cost, least_cost, src, weight, row, r0, r1)
-    return True
-
-
-def least_from_sources(cost: np.ndarray, sources: np.ndarray, joins: tuple[np.ndarray, np.ndarray, np.ndarray],
-                       row: np.ndarray) -> bool:
-    """row[b] = min(row[b], cost[a] + w) over the ``joins`` (a, b, w) out of each a of ``sources``,
-    in place; False, the row untouched, until the compiled loop is loaded.
-
-    cost [M] float32, sources [A] intp, joins grouped by source (starts [M + 1] intp: a's from
-    starts[a] to starts[a + 1], target [E] int32, weight [E] float32), row [G] float32.
-    """
-    loop = _least_from
-    if loop is None:
-        return False
-    loop(cost, sources, *joins, row)
-    return True
+        return None
+    row = np.empty(len(cost), np.float32)
+    pushed = loop(cost, n_cheap, *floors, *by_source, *own, *succ, *extras, row)
+    return row, pushed
 
 
 def least_per_group_rows(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, starts: np.ndarray,

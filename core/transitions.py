@@ -122,39 +122,17 @@ def least_per_group(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start
     return np.concatenate(list(step_pool().map(part, bounds[:-1], bounds[1:])))
 
 
-def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, meanwhile: Callable | None = None,
-                  meanwhile_joins: int = 0, start: np.ndarray | None = None, least: float | None = None):
-    """min over j of cost[src[b, j]] + weight[b, j] for each row b of src, weight [G, n]; long
-    inputs split by rows over every core. With ``meanwhile``, (that, meanwhile()): the call, about
-    ``meanwhile_joins`` joins of work, runs on this thread, which reads fewer rows for it.
-
-    With ``start`` [G], each row of ``weight`` ascending: the least of start[b] and that, read by
-    the compiled loop where it is loaded (``core.kernels``: a row only as far as a join could
-    lower it, from a source costing at least ``least``: min(cost) unless start[b] holds every
-    join from the sources that cost less), else whole.
-    """
-    out = None if start is None else np.array(start, np.float32)
-    if start is not None:
-        least = np.float32(np.min(cost) if least is None else least)
-    parallel = PARALLEL_COMPILED_JOINS if out is not None and kernels.loaded() else PARALLEL_JOINS
-
+def least_per_row(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, start: np.ndarray | None = None):
+    """min over j of cost[src[b, j]] + weight[b, j] for each row b of src, weight [G, n] (with
+    ``start`` [G], the least of start[b] and that); long inputs split by rows over every core."""
     def part(r0: int, r1: int) -> np.ndarray:
-        if out is not None and kernels.least_per_sorted_row(cost, least, src, weight, out, r0, r1):
-            return out[r0:r1]
         rows = np.min(np.take(cost, src[r0:r1]) + weight[r0:r1], axis=1, initial=np.inf)
-        return rows if out is None else np.minimum(rows, out[r0:r1], out=rows)
+        return rows if start is None else np.minimum(rows, start[r0:r1], out=rows)
 
-    if src.size < parallel or CORES == 1:
-        rows = part(0, len(src))
-        return rows if meanwhile is None else (rows, meanwhile())
-    # every core the same share of the work: this thread's rows less the call's joins
-    share = (src.size + meanwhile_joins) / CORES
-    mine = int(np.clip((share - meanwhile_joins) / src.shape[1], 0, len(src)))
-    cuts = [mine + (len(src) - mine) * i // (CORES - 1) for i in range(CORES)]
-    parts = [step_pool().submit(part, a, b) for a, b in zip(cuts[:-1], cuts[1:])]
-    other = None if meanwhile is None else meanwhile()
-    rows = np.concatenate([part(0, mine)] + [p.result() for p in parts])
-    return rows if meanwhile is None else (rows, other)
+    if src.size < PARALLEL_JOINS or CORES == 1:
+        return part(0, len(src))
+    cuts = [len(src) * i // CORES for i in range(CORES + 1)]
+    return np.concatenate(list(step_pool().map(part, cuts[:-1], cuts[1:])))
 
 
 def least_into(cost: np.ndarray, src: np.ndarray, weight: np.ndarray, places: tuple[int, int],
@@ -661,35 +639,36 @@ class DeepJoins(ListedJoins):
         """The number of joins ``minimum(cost, targets, skip)`` reads for each target."""
         return self.own_src.shape[1] - skip + self.extra_starts[targets + 1] - self.extra_starts[targets]
 
-    def lower(self, cost: np.ndarray, meanwhile: Callable | None = None,
-              meanwhile_joins: int = 0) -> tuple[np.ndarray, int, object]:
+    def lower(self, cost: np.ndarray) -> tuple[np.ndarray, int]:
         """[M] min over A of cost[A] + w(A, B) over every listed join into B and the bound over
-        the rest, exactly as reading every listed join gives it; the joins read; and the result
-        of ``meanwhile()`` (about ``meanwhile_joins`` of work), run on this thread while other
-        cores read the own lists (None)."""
+        the rest, exactly as reading every listed join gives it; and the joins read."""
         if self.complete:
-            low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None),
-                                       meanwhile_joins)
-            return low, self.own_src.size, other
-        # from the bound, which the own lists' joins past their first few rarely lower, and the
-        # joins out of the cheapest sources: the rest of a list is then read only as far as a
-        # join from the dearer sources could lower it
-        start, least = self.bound(cost), None
+            return least_per_row(cost, self.own_src, self.own_weight), self.own_src.size
         if kernels.loaded():
-            n = min(int(PUSHED_SHARE * len(cost)), len(cost) - 1)
-            least = np.partition(cost, n)[n]
-            kernels.least_from_sources(cost, np.flatnonzero(cost < least), self.own_by_source(), start)
-        low, other = least_per_row(cost, self.own_src, self.own_weight, meanwhile or (lambda: None), meanwhile_joins,
-                                   start=start, least=least)
+            return self._compiled_lower(cost)
+        # from the bound, which the own lists' joins past their first few rarely lower
+        low = least_per_row(cost, self.own_src, self.own_weight, start=self.bound(cost))
         reach = np.max(low.astype(np.float64) - self.floor_in)  # float64: the differences exact
         sources = np.flatnonzero(cost < reach)
         if len(sources) * self.succ.shape[1] > len(self.extra_src):  # most would: by target
             extras = least_per_group(cost, self.extra_src, self.extra_weight, self.extra_starts[self.with_extras])
             low[self.with_extras] = np.minimum(low[self.with_extras], extras)
-            return low, self.n_joins, other
+            return low, self.n_joins
         extra = self.succ_extra[sources]
         np.minimum.at(low, self.succ[sources][extra], (cost[sources, None] + self.succ_weight[sources])[extra])
-        return low, self.own_src.size + WORK_PER_PUSHED_JOIN * extra.size, other
+        return low, self.own_src.size + WORK_PER_PUSHED_JOIN * extra.size
+
+    def _compiled_lower(self, cost: np.ndarray) -> tuple[np.ndarray, int]:
+        """``lower`` in one compiled call (``kernels.lower_bound_row``), which reads the own lists
+        from the bound and the joins out of the cheapest PUSHED_SHARE of sources, on one core (a
+        row split over two was no faster at 19,000 segments, slower at 2,000: the threads'
+        hand-off outweighed the gain)."""
+        n = min(int(PUSHED_SHARE * len(cost)), len(cost) - 1)
+        low, pushed = kernels.lower_bound_row(
+            cost, n, (self.by_floor_out, self.floor_out_sorted, self.split, self.floor_in), self.own_by_source(),
+            (self.own_src, self.own_weight), (self.succ, self.succ_weight, self.succ_extra),
+            (self.extra_src, self.extra_weight, self.extra_starts, self.with_extras))
+        return low, self.n_joins if pushed < 0 else self.own_src.size + WORK_PER_PUSHED_JOIN * pushed
 
     def joins_into(self, cost: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """b's listed in-edges (its own list and the extras into it) as A, B and cost[A] + w(A, b)."""
@@ -876,16 +855,27 @@ class LayerRelaxer:
         self.work += WORK_PER_STEP + self.first.n_joins
         return self.first.minimum(np.asarray(cost, np.float32))
 
-    def bracket(self, low_cost: np.ndarray, high_cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``lower(low_cost)`` and ``listed(high_cost)`` (a bounded run's two bound rows of one bar):
-        the listed row read on this thread while the other cores read the deep lists."""
-        if self.first.complete:
-            return self.lower(low_cost), self.listed(high_cost)
-        low, read, high = self.second.lower(np.asarray(low_cost, np.float32), lambda: self.listed(high_cost),
-                                            self.first.n_joins)
-        self.work += WORK_PER_STEP + read
-        self.lower_rows += 1
-        return low, high
+    def bound_chains(self, start: np.ndarray, nodes: list[np.ndarray], low_known: list, high_known: list
+                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """A bounded run's two chains of bound rows from one row ``start``: low[i] =
+        lower(nodes[i] + low[i - 1]) and high[i] = listed(nodes[i] + high[i - 1]), low[-1] = high[-1] =
+        start, a row given in ``low_known`` or ``high_known`` (None where not) taken as it is. The
+        listed chain is made on another core while this thread makes the lower one: one hand-off
+        for the chain (one for every row cost about what reading the rows side by side saved)."""
+        def chain(step: Callable, known: list) -> list[np.ndarray]:
+            rows, row = [], start
+            for node, given in zip(nodes, known):
+                row = given if given is not None else step(node + row)
+                rows.append(row)
+            return rows
+
+        listed = lambda cost: self.first.minimum(np.asarray(cost, np.float32))  # its work counted below
+        made = sum(k is None for k in high_known)
+        self.work += made * (WORK_PER_STEP + self.first.n_joins)
+        if CORES == 1 or not made or all(k is not None for k in low_known):
+            return chain(self.lower, low_known), chain(listed, high_known)
+        highs = step_pool().submit(chain, listed, high_known)
+        return chain(self.lower, low_known), highs.result()
 
     def lower(self, cost: np.ndarray) -> np.ndarray:
         """[M] a lower bound on ``relax(cost)``: the least over B's deep listed joins and the deep
@@ -896,7 +886,7 @@ class LayerRelaxer:
         if self.first.complete:
             self.work += WORK_PER_STEP + self.first.n_joins
             return self.first.minimum(cost)
-        low, read, _ = self.second.lower(cost)  # the deep lists hold the first
+        low, read = self.second.lower(cost)  # the deep lists hold the first
         self.work += WORK_PER_STEP + read
         return low
 

@@ -10,50 +10,9 @@ def loaded():
     assert kernels.wait_until_loaded()
 
 
-@pytest.mark.parametrize("seed", range(4))
-@pytest.mark.parametrize("n", [5, 40, 43])  # the loop reads eight joins at a time, then one by one
-def test_a_sorted_row_read_as_far_as_it_can_lower_the_entry_gives_the_least_over_all_of_it(loaded, seed, n):
-    """Random costs with unreachable (inf) sources and ties, ascending weights with ties, a start row
-    that some rows' joins beat and some do not: the least of the start and every join."""
-    rng = np.random.default_rng(seed)
-    M, G = 300, 120
-    cost = rng.choice([0.0, 0.5, 1.0, 2.5, np.inf], M).astype(np.float32) + rng.random(M, dtype=np.float32)
-    cost[rng.random(M) < 0.3] = np.inf
-    src = rng.integers(0, M, (G, n))
-    weight = np.sort(rng.choice([0.1, 0.2, 0.4, 0.8], (G, n)) + rng.random((G, n)) * 0.1, axis=1).astype(np.float32)
-    start = (rng.random(G) * 3).astype(np.float32)
-    start[::7] = np.inf
-    expected = np.minimum(start, (cost[src] + weight).min(axis=1))
-    row = start.copy()
-    assert kernels.least_per_sorted_row(cost, np.float32(cost.min()), src, weight, row, 0, G)
-    np.testing.assert_array_equal(row, expected)
-    assert (row < start).any() and (row == start).any()
-
-
-def test_rows_outside_the_range_are_left_as_they_are(loaded):
-    rng = np.random.default_rng(0)
-    cost = rng.random(50, dtype=np.float32)
-    src, weight = rng.integers(0, 50, (20, 8)), np.sort(rng.random((20, 8), dtype=np.float32), axis=1)
-    row = np.full(20, np.inf, np.float32)
-    kernels.least_per_sorted_row(cost, np.float32(cost.min()), src, weight, row, 5, 12)
-    assert np.isinf(row[:5]).all() and np.isinf(row[12:]).all()
-    np.testing.assert_array_equal(row[5:12], (cost[src[5:12]] + weight[5:12]).min(axis=1))
-
-
-def test_with_every_source_unreachable_the_row_is_its_start(loaded):
-    cost = np.full(10, np.inf, np.float32)
-    row = np.array([1.0, np.inf], np.float32)
-    kernels.least_per_sorted_row(cost, np.float32(np.inf), np.zeros((2, 3), np.intp), np.ones((2, 3), np.float32),
-                                 row, 0, 2)
-    np.testing.assert_array_equal(row, [1.0, np.inf])
-
-
 def test_before_the_loop_is_loaded_nothing_is_read(unloaded):
     row = np.zeros(2, np.float32)
-    assert not kernels.least_per_sorted_row(np.ones(3, np.float32), np.float32(1), np.zeros((2, 2), np.intp),
-                                            np.ones((2, 2), np.float32), row, 0, 2)
-    assert not kernels.least_from_sources(np.ones(3, np.float32), np.arange(3), (np.arange(4), np.zeros(3, np.int32),
-                                                                               np.ones(3, np.float32)), row)
+    assert kernels.lower_bound_row(np.ones(2, np.float32), 0, (), (), (), (), ()) is None
     assert not kernels.least_per_group_rows(np.ones(3, np.float32), np.zeros(4, np.intp), np.ones(4, np.float32),
                                             np.array([0, 2]), row, 0, 2)
     assert not kernels.least_into_targets(np.ones(3, np.float32), np.zeros((3, 2), np.intp), np.ones((3, 2), np.float32),
@@ -66,30 +25,6 @@ def test_before_the_loop_is_loaded_nothing_is_read(unloaded):
     assert kernels.pushed_row(np.ones(2, np.float32), np.arange(2), np.zeros((2, 1), np.int32), np.ones((2, 1), np.float32),
                               np.ones(2, np.float32), None, False) is None
     assert (row == 0).all()
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_joins_read_from_their_sources_lower_each_target_to_its_least_join_from_them(loaded, seed):
-    """Sources of uneven out-degree (none to thirty), several joins into one target, unreachable
-    sources; only the sources asked for are read, and a target they cannot lower keeps its entry."""
-    rng = np.random.default_rng(seed)
-    M, G = 150, 80
-    degree = rng.integers(0, 31, M)
-    starts = np.concatenate([[0], np.cumsum(degree)]).astype(np.intp)
-    target = rng.integers(0, G, starts[-1]).astype(np.int32)
-    weight = rng.random(starts[-1], dtype=np.float32)
-    cost = rng.random(M, dtype=np.float32) * 2
-    cost[rng.random(M) < 0.2] = np.inf
-    sources = np.sort(rng.choice(M, 40, replace=False))
-    start = (rng.random(G) * 2).astype(np.float32)
-    expected = start.copy()
-    for a in sources:
-        for e in range(starts[a], starts[a + 1]):
-            expected[target[e]] = min(expected[target[e]], cost[a] + weight[e])
-    row = start.copy()
-    assert kernels.least_from_sources(cost, sources, (starts, target, weight), row)
-    np.testing.assert_array_equal(row, expected)
-    assert (row < start).any() and (row == start).any()
 
 
 @pytest.mark.parametrize("seed", range(4))

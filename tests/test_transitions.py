@@ -223,10 +223,8 @@ def test_a_step_that_defers_its_exact_joins_computes_none_of_them(chunk, monkeyp
 
 
 @pytest.mark.parametrize("cores", [1, 2, 3])
-@pytest.mark.parametrize("together", [False, True])
-def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monkeypatch):
-    """Each alone, or both at once (``bracket``: the listed row read while other cores read the
-    deep lists, as a bounded run makes them)."""
+def test_the_lower_and_listed_steps_bracket_the_exact_one(cores, loops, monkeypatch):
+    """With the compiled loops or before they load, on one core or split over several."""
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)  # the deep lists read on every core
     monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
@@ -234,18 +232,52 @@ def test_the_lower_and_listed_steps_bracket_the_exact_one(together, cores, monke
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
     cost = (np.random.default_rng(1).random(300) * 2).astype(np.float32)
     exact = (cost[:, None] + (0.5 * dense(f)).astype(np.float32)).min(axis=0)
-    low, high = relaxer.bracket(cost, cost) if together else (relaxer.lower(cost), relaxer.listed(cost))
+    low, high = relaxer.lower(cost), relaxer.listed(cost)
     assert (low <= exact * (1 + 1e-6)).all() and (high >= exact * (1 - 1e-6)).all()
     assert (low < exact * (1 - 1e-3)).any() and (high > exact * (1 + 1e-3)).any()  # neither is the step itself
     assert relaxer.lower_rows == 1
 
 
+@pytest.mark.parametrize("cores", [1, 2])
+def test_a_runs_two_chains_of_bound_rows_bracket_the_exact_programme_and_keep_the_rows_given(cores, loops,
+                                                                                             monkeypatch):
+    """The lower and the listed chain through five bars (the listed one on another core) bound the
+    dense programme's rows from below and above; given rows are taken as they are, and each
+    chain goes on from them."""
+    monkeypatch.setattr(transitions, "CORES", cores)
+    f = random_library(300, seed=8).features
+    relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
+    rng = np.random.default_rng(1)
+    start = (rng.random(300) * 2).astype(np.float32)
+    nodes = [rng.random(300).astype(np.float32) for _ in range(5)]
+    W = (0.5 * dense(f)).astype(np.float32)
+    exact, row = [], start
+    for node in nodes:
+        row = ((node + row)[:, None] + W).min(axis=0)
+        exact.append(row)
+    lows, highs = relaxer.bound_chains(start, nodes, [None] * 5, [None] * 5)
+    for low, high, truth in zip(lows, highs, exact):
+        assert (low <= truth * (1 + 1e-6)).all() and (high >= truth * (1 - 1e-6)).all()
+    assert (lows[-1] < exact[-1] * (1 - 1e-3)).any() and (highs[-1] > exact[-1] * (1 + 1e-3)).any()
+    assert relaxer.lower_rows == 5
+    given = np.zeros(300, np.float32)
+    lows2, highs2 = relaxer.bound_chains(start, nodes, [None, None, given, None, None], [None, given, None, None, None])
+    assert lows2[2] is given and highs2[1] is given
+    assert all(np.array_equal(a, b) for a, b in zip(lows2[:2], lows[:2]))
+    np.testing.assert_array_equal(lows2[3], relaxer.lower(nodes[3] + given))
+    np.testing.assert_array_equal(highs2[4], relaxer.listed(nodes[4] + relaxer.listed(nodes[3] + relaxer.listed(
+        nodes[2] + given))))
+    assert relaxer.lower_rows == 5 + 4 + 1
+
+
 @pytest.mark.parametrize("cores", [1, 2, 3])
 @pytest.mark.parametrize("leading", ["few", "many"])
-def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, loops, cores, monkeypatch):
+@pytest.mark.parametrize("deep", [8, 13])  # the compiled loop reads a list eight joins at a time, then one by one
+def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, deep, loops, cores, monkeypatch):
     """The least over every listed join into B (its own deep list and each A listing B) and the
     bound over the joins neither end lists, as reading every listed join gives it, whether the own
-    lists are read by the compiled loop or, before it is loaded, whole, on one core or split over
+    lists are read by the compiled loop (the cheapest sources' joins first, then each list as far
+    as the rest could lower it) or, before it is loaded, whole, on one core or split over
     several. From a row a few segments lead, only their extra joins are read; where many sources
     can lower some B (its own predecessors all dear, the cheap sources those whose own lists end
     highest), every one."""
@@ -253,7 +285,7 @@ def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading,
     monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
     f = random_library(300, seed=8).features
-    graph = build_graph(f, k=4, deep=8)
+    graph = build_graph(f, k=4, deep=deep)
     relaxer = LayerRelaxer(graph, beta=0.5)
     rng = np.random.default_rng(2)
     if leading == "few":
@@ -267,13 +299,13 @@ def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading,
     W = (0.5 * dense(f)).astype(np.float32)
     own, listed = np.zeros_like(W, bool), np.zeros_like(W, bool)
     rows = np.arange(300)[:, None]
-    own[graph.pred, rows] = True  # (A, B): A among B's 8 cheapest predecessors
-    listed[graph.pred, rows] = listed[rows, graph.succ] = True  # or B among A's 8 cheapest successors
+    own[graph.pred, rows] = True  # (A, B): A among B's deep cheapest predecessors
+    listed[graph.pred, rows] = listed[rows, graph.succ] = True  # or B among A's deep cheapest successors
     floor_in, floor_out = W[graph.pred[:, -1], np.arange(300)], W[np.arange(300), graph.succ[:, -1]]
     unlisted = cost[:, None] + np.maximum(floor_in[None, :], floor_out[:, None])
     expected = np.where(listed, cost[:, None] + W, unlisted).min(axis=0)
     assert (expected < np.where(own, cost[:, None] + W, unlisted).min(axis=0)).any()  # B's own list is not all
-    low, read, _ = relaxer.second.lower(cost)
+    low, read = relaxer.second.lower(cost)
     np.testing.assert_array_equal(low, expected)
     assert (read < relaxer.second.n_joins) == (leading == "few")
 
