@@ -76,6 +76,7 @@ PUSHED_SHARE = 1 / 20
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
 _step_pool: ThreadPoolExecutor | None = None
+_chain_thread: ThreadPoolExecutor | None = None
 
 
 class ExactJoinsDeferred(Exception):
@@ -166,6 +167,16 @@ def step_pool() -> ThreadPoolExecutor:
     if _step_pool is None:
         _step_pool = ThreadPoolExecutor(CORES, thread_name_prefix="choreo-layer-step")
     return _step_pool
+
+
+def chain_thread() -> ThreadPoolExecutor:
+    """The thread a bounded run's listed chain is made on (``LayerRelaxer.bound_chains``), made
+    once: not one of ``step_pool``'s, which its rows' long stages are split over (a task of that
+    pool waiting on others of it could wait for good)."""
+    global _chain_thread
+    if _chain_thread is None:
+        _chain_thread = ThreadPoolExecutor(1, thread_name_prefix="choreo-bound-chain")
+    return _chain_thread
 
 
 def layer_k(n_segments: int) -> int:
@@ -874,7 +885,7 @@ class LayerRelaxer:
         self.work += made * (WORK_PER_STEP + self.first.n_joins)
         if CORES == 1 or not made or all(k is not None for k in low_known):
             return chain(self.lower, low_known), chain(listed, high_known)
-        highs = step_pool().submit(chain, listed, high_known)
+        highs = chain_thread().submit(chain, listed, high_known)
         return chain(self.lower, low_known), highs.result()
 
     def lower(self, cost: np.ndarray) -> np.ndarray:

@@ -243,7 +243,9 @@ def test_a_runs_two_chains_of_bound_rows_bracket_the_exact_programme_and_keep_th
                                                                                              monkeypatch):
     """The lower and the listed chain through five bars (the listed one on another core) bound the
     dense programme's rows from below and above; given rows are taken as they are, and each
-    chain goes on from them."""
+    chain goes on from them. Every row's stages are split over the cores as well."""
+    monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
+    monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
     f = random_library(300, seed=8).features
     relaxer = LayerRelaxer(build_graph(f, k=4, deep=8), beta=0.5)
