@@ -38,10 +38,8 @@ import numpy as np
 
 log = logging.getLogger("choreo")
 # the compiled loops, once loaded
-_least_sorted: Callable | None = None
-_least_grouped: Callable | None = None
-_least_from: Callable | None = None
 _lower: Callable | None = None
+_least_grouped: Callable | None = None
 _least_into: Callable | None = None
 _unlisted: Callable | None = None
 _join_costs: Callable | None = None
@@ -84,10 +82,8 @@ def _compile() -> tuple[Callable, ...]:
     def least_from(cost, sources, starts, target, weight, row):
         for a in sources:
             c = cost[a]
-            for e in range(starts[a], starts[a + 1]):
-                v = c + weight[e]
-                if v < row[target[e]]:
-                    row[target[e]] = v
+            for e in range(starts[a], starts[a + 1]):  # stored whether lower or not: twice as fast as a branch
+                row[target[e]] = min(row[target[e]], c + weight[e])
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def least_grouped(cost, src, weight, starts, row, g0, g1):
@@ -237,9 +233,7 @@ def _compile() -> tuple[Callable, ...]:
         return best, np.flatnonzero(open_)
 
     probe = np.zeros(1, np.float32)
-    least_sorted(probe, np.float32(0), np.zeros((1, 1), np.intp), probe.reshape(1, 1), probe.copy(), 0, 1)
     least_grouped(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe.copy(), 0, 1)
-    least_from(probe, np.zeros(1, np.intp), np.zeros(2, np.intp), np.zeros(1, np.int32), probe, probe.copy())
     unlisted(probe, np.zeros(1, np.intp), probe, np.zeros(1, np.intp), probe, np.zeros(0, np.intp), probe.copy())
     one, none = np.zeros(1, np.intp), np.zeros(2, np.intp)
     lower(probe, 0, one, probe, one, probe, none, np.zeros(1, np.int32), probe, one.reshape(1, 1), probe.reshape(1, 1),
@@ -253,14 +247,13 @@ def _compile() -> tuple[Callable, ...]:
                    starts, np.zeros(1, np.intp), probe.copy(), 0, 1)
     for needed in (np.zeros(0, np.bool_), np.ones(1, np.bool_)):
         pushed(probe, np.zeros(1, np.intp), np.zeros((1, 1), np.int32), probe.reshape(1, 1), probe, needed, False)
-    return least_sorted, least_grouped, least_from, lower, least_into, unlisted, join_costs, world, pushed
+    return lower, least_grouped, least_into, unlisted, join_costs, world, pushed
 
 
 def _load() -> None:
-    global _least_sorted, _least_grouped, _least_from, _lower, _least_into, _unlisted, _join_costs, _world, _pushed
+    global _lower, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed
     try:
-        (_least_sorted, _least_grouped, _least_from, _lower, _least_into, _unlisted, _join_costs, _world,
-         _pushed) = _compile()
+        _lower, _least_grouped, _least_into, _unlisted, _join_costs, _world, _pushed = _compile()
     except Exception as error:  # numba missing or broken: the numpy code runs
         log.info("the compiled loops are not available (%s); the numpy code runs instead", error)
 
@@ -279,12 +272,12 @@ def wait_until_loaded() -> bool:
     """Load the compiled loops now if no thread is at it, wait for them; whether they loaded."""
     load_in_background()
     _loading.join()
-    return _least_sorted is not None
+    return _lower is not None
 
 
 def loaded() -> bool:
     """Whether the compiled loops are loaded (so far: a loading thread may still be at it)."""
-    return _least_sorted is not None
+    return _lower is not None
 
 
 def lower_bound_row(cost: np.ndarray, n_cheap: int, floors: tuple, by_source: tuple, own: tuple, succ: tuple,
@@ -295,8 +288,8 @@ def lower_bound_row(cost: np.ndarray, n_cheap: int, floors: tuple, by_source: tu
     every extra join, by target). None until the compiled loop is loaded.
 
     The own lists are read from the bound and from every own-list join of the ``n_cheap``
-    cheapest sources, each only as far as a join from a dearer source
-    could lower its entry; the extra joins from the sources that can lower some entry.
+    cheapest sources, each only as far as a join from a dearer source could lower its entry;
+    the extra joins from the sources that can lower some entry.
 
     cost [M] float32; floors (by_floor_out, floor_out_sorted, split, floor_in) as
     ``unlisted_bound`` reads them; by_source the own lists' joins grouped by source (starts [M + 1]

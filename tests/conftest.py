@@ -112,8 +112,7 @@ def window(qtbot, demo_library):
 def unloaded(monkeypatch):
     """``core.kernels`` as before its compiled loops are loaded (the numpy code runs)."""
     from core import kernels
-    for name in ("_least_sorted", "_least_grouped", "_least_from", "_lower", "_least_into", "_unlisted",
-                 "_join_costs", "_world", "_pushed"):
+    for name in ("_lower", "_least_grouped", "_least_into", "_unlisted", "_join_costs", "_world", "_pushed"):
         monkeypatch.setattr(kernels, name, None)
 
 
