@@ -164,6 +164,7 @@ class Filler:
         self.relaxer = LayerRelaxer(self.graph, self.beta)
         self._reverse: LayerRelaxer | None = None  # over the reversed graph, for the repetition search
         self._source: np.ndarray | None = None
+        self._ids: list[str] | None = None
         self._walked: dict = {}  # steps back along the rows, for one solve (``predecessor``)
         self._pin_edges: dict[tuple[str, int], np.ndarray] = {}
         empty = np.flatnonzero(self.fits.sum(axis=1) < 2)
@@ -668,7 +669,9 @@ class Filler:
         """The Fill and its costs for a given segment per bar (pinned bars may exceed the stretch range)."""
         connect, music, stretch, total = self.cost_terms(segments, pinned)
         bars = np.arange(self.n_bars)
-        ids = [s.id for s in self.lib.segments]
+        if self._ids is None:  # once: every solve ends here, and listing them took most of its 0.4 ms
+            self._ids = [s.id for s in self.lib.segments]
+        ids = self._ids
         return Fill([BarChoice(int(q), int(segments[q]), ids[segments[q]], int(q) in pinned, float(connect[q]),
                                float(music[q]), float(stretch[q]), float(self.factor[q, segments[q]]))
                      for q in bars], total)
