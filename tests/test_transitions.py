@@ -273,7 +273,7 @@ def test_a_runs_two_chains_of_bound_rows_bracket_the_exact_programme_and_keep_th
 
 
 @pytest.mark.parametrize("cores", [1, 2, 3])
-@pytest.mark.parametrize("leading", ["few", "many"])
+@pytest.mark.parametrize("leading", ["few", "many", "few reachable"])
 @pytest.mark.parametrize("deep", [8, 13])  # the compiled loop reads a list eight joins at a time, then one by one
 def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading, deep, loops, cores, monkeypatch):
     """The least over every listed join into B (its own deep list and each A listing B) and the
@@ -282,7 +282,8 @@ def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading,
     as the rest could lower it) or, before it is loaded, whole, on one core or split over
     several. From a row a few segments lead, only their extra joins are read; where many sources
     can lower some B (its own predecessors all dear, the cheap sources those whose own lists end
-    highest), every one."""
+    highest), every one; from a row of a few reachable sources (fewer than the loop's cheapest
+    share), only theirs."""
     monkeypatch.setattr(transitions, "PARALLEL_JOINS", 1)
     monkeypatch.setattr(transitions, "PARALLEL_COMPILED_JOINS", 1)
     monkeypatch.setattr(transitions, "CORES", cores)
@@ -293,6 +294,9 @@ def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading,
     if leading == "few":
         cost = (10 + rng.random(300)).astype(np.float32)
         cost[rng.choice(300, 3, replace=False)] = rng.random(3) * 1e-3
+    elif leading == "few reachable":
+        cost = np.full(300, np.inf, np.float32)
+        cost[rng.choice(300, 6, replace=False)] = rng.random(6)
     else:
         b = int(np.argmin(graph.pred_cost[:, -1]))
         cheap = [a for a in np.argsort(-graph.succ_cost[:, -1]) if a not in graph.pred[b] and a != b][:150]
@@ -309,7 +313,7 @@ def test_a_lower_bound_row_reads_only_the_extra_joins_that_can_lower_it(leading,
     assert (expected < np.where(own, cost[:, None] + W, unlisted).min(axis=0)).any()  # B's own list is not all
     low, read = relaxer.second.lower(cost)
     np.testing.assert_array_equal(low, expected)
-    assert (read < relaxer.second.n_joins) == (leading == "few")
+    assert (read < relaxer.second.n_joins) == (leading != "many")
 
 
 @pytest.mark.parametrize("bounded", [False, True])
