@@ -5,8 +5,9 @@
   though a list sorted by join cost can stop at the first join that cannot lower what the row
   holds. The loop first reads every own-list join out of the row's cheapest sources (the lists
   grouped by source, ``TransitionGraph.own_by_source``), so that a list stops at the first join
-  that even the dearest of the rest cannot lower: on real capture it reads about a tenth of
-  the lists, against a half stopping at the cheapest source's.
+  that even the dearest of the rest cannot lower: on real capture it reads about a twentieth
+  of the lists (and pushes about as many joins), against a half stopping at the cheapest
+  source's cost.
 - ``least_per_group_rows``: a layer step's first stage (every segment's listed joins in, grouped
   by segment) read in one pass, not gathered into a temporary and reduced (a third faster).
 - ``least_into_targets``: the same for the targets a step's later stage reads (a part of their

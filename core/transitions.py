@@ -71,7 +71,8 @@ PARALLEL_JOINS = 1 << 21
 PARALLEL_COMPILED_JOINS = 1 << 18
 # a lower-bound row reads every own-list join out of this share of its cheapest sources first:
 # the lists then stop at the first join that even the dearest of the rest cannot lower (on real
-# capture about 30 joins read of a segment's 256, against 100 to 250 from the cheapest alone)
+# capture a row reads about 14 of a segment's 256 and pushes about 12 a segment, against 100 to
+# 250 read stopping at the cheapest source's cost; a share of 2 % or 10 % read more in all)
 PUSHED_SHARE = 1 / 20
 CORES = os.cpu_count() or 1  # asked once: the call takes tens of microseconds on some machines
 log = logging.getLogger("choreo")
