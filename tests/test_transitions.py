@@ -455,9 +455,10 @@ def test_building_the_graph_can_be_cancelled():
         build_graph(f, k=4, deep=8, cancelled=lambda: True)
 
 
-def test_a_bounded_fill_of_real_capture_finds_the_dense_programmes_cost(tmp_path, shared_bvh_dir):
+def test_a_bounded_fill_of_real_capture_finds_the_dense_programmes_cost(tmp_path, shared_bvh_dir, loops):
     """The Perfume captures (real motion, mirrored: joins all about as good, where bounding is
-    chosen) with short lists, so the bounds and the exact joins both have work to do."""
+    chosen) with short lists, so the bounds and the exact joins both have work to do; the
+    lower-bound rows read by the compiled loop or by numpy."""
     import shutil
     from core.library import build_library
     for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
