@@ -15,7 +15,6 @@ from core import kernels
 from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.music.beats import TRACKER_NAMES
-from core.motion.kinematics import joint_positions, resample
 from core.project import (UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
                           set_tags, toggle_like)
 
@@ -265,16 +264,17 @@ class MainWindow(QMainWindow):
             progress(0.05, "analysing the song (beats, bars, meter)")
             song = project.song
             progress(0.5, "loading the dance library")
-            project.library
+            job = project.generation_job()
             progress(0.8, "making the dance")
-            plan = project.restore_plan() or project.compute_plan()
-            dance = project.stitch_plan(plan)
+            plan = project.restore_plan()
+            made = job.stitched(plan) if plan is not None else \
+                job.run(lambda f, m: progress(0.8 + 0.15 * f, m))
             progress(0.95, "decoding the song for playback")
             from core.music.audio import load_playback
-            return song, plan, dance, self.player.converted(*load_playback(project.song_path))
+            return song, job, made, self.player.converted(*load_playback(project.song_path))
 
         def done(result):
-            song, plan, dance, (samples, rate) = result
+            song, job, made, (samples, rate) = result
             self.busy = False
             self.load_progress.hide()
             if project is not self.project:
@@ -283,7 +283,8 @@ class MainWindow(QMainWindow):
                 self._remember(remember)
             self.player.load(samples, rate)
             self.show_song(fit=True)
-            self.project.set_plan(plan, dance)
+            self.project.adopt(made)
+            self.show_warnings(made.warnings)
             self.ready = True
             # the layer steps' compiled loop, once the studio is up (its 0.6 s held up the launch)
             kernels.load_in_background()
@@ -291,7 +292,7 @@ class MainWindow(QMainWindow):
                 self.generate_again = False
                 self.generate()
             else:  # the plan made or restored is the first generate's: its first pin change, too
-                self.prepare_edits(self.project.method_object(), self.project.request())
+                self.prepare_edits(job)
             self.status(f"Ready: {song.n_bars} bars at {song.grid.tempo:.1f} bpm, {len(project.library)} segments")
 
         self.load_progress.setValue(0)
@@ -313,8 +314,8 @@ class MainWindow(QMainWindow):
         song = self.project.song
         self.timeline.set_song(song.features.duration, song.features.frame_times, song.features.rms,
                                song.grid.beats, song.grid.bars, fit)
-        self.inspector.show_parameters(song.grid.beats_per_bar, self.project.parameters_of("authoring")["beta"],
-                                       self.project.rho, self.project.method)
+        self.inspector.show_parameters(song.grid.beats_per_bar, self.project.method, self.project.parameters_of(),
+                                       self.project.rho)
         lib = self.project.library
         self.inspector.show_tags(sorted({(k, v) for d in lib.dances for k, v in d.tags.items()}), self.project.tags)
         self.refresh_bars()
@@ -356,7 +357,7 @@ class MainWindow(QMainWindow):
         self.run(lambda progress: project.dance_quality(dance), shown, self.error)
 
     def refresh_bars(self) -> None:
-        if self.project._song is None:
+        if not self.project.song_analysed:
             return
         lib = self.project.library
         labels, sources = [], []
@@ -424,23 +425,13 @@ class MainWindow(QMainWindow):
         q = self.selected_bar
         self.grid.refresh(self.project.likes.get(q, []), self.project.pins.get(q))
 
-    def bar_clip(self, q: int, segment_id: str) -> tuple:
-        """(skeleton, positions [T, J, 3], fps) of a segment resized to bar ``q``, centred."""
-        lib = self.project.library
-        bar = self.project.song.grid.bars[q]
-        clip = lib.clip(lib.index(segment_id))
-        times = np.arange(int((bar[1] - bar[0]) * lib.fps)) / lib.fps * clip.duration / (bar[1] - bar[0])
-        pos = joint_positions(resample(clip, times))
-        pos -= pos[:1, :1] * [1, 0, 1]  # previews stay centred
-        return lib.skeleton, pos, lib.fps
-
     def preview_candidate(self, segment_id: str) -> None:
         """Loop the selected candidate large in the viewport until the dance plays or another bar is chosen."""
         if self.selected_bar is None:
             return
         self.player.pause()
         self.viewport.clock = None
-        self.viewport.set_dance(*self.bar_clip(self.selected_bar, segment_id))
+        self.viewport.set_dance(*self.project.preview(self.selected_bar, segment_id))
         self.previewing = segment_id
         self.status(f"Previewing {segment_id} on bar {self.selected_bar}: Return pins it, Space plays the dance")
 
@@ -453,7 +444,7 @@ class MainWindow(QMainWindow):
                 self.viewport.set_dance(dance[0].skeleton, self.positions, dance[0].fps)
 
     def step_bar(self, d: int) -> None:
-        if self.project._song is None:
+        if not self.project.song_analysed:
             return
         q = 0 if self.selected_bar is None else int(np.clip(self.selected_bar + d, 0, self.project.song.n_bars - 1))
         self.select_bar(q)
@@ -472,16 +463,14 @@ class MainWindow(QMainWindow):
         self.candidates_of[self.selected_bar] = ids
         self.last_search = result
         self.show_candidates(self.selected_bar, ids, result.round, result.diversity)
-        # the bar's next round asks for these candidates' shape distances: made while the user
-        # looks at them (the library keeps them), so that round computes none
-        lib = self.project.library
-        if result.candidates:
-            self.run(lambda progress: lib.least_shape_distance(result.candidates), lambda *_: None, self.error)
+        # made while the user looks at the candidates, so that the bar's next round computes none
+        project = self.project
+        self.run(lambda progress: project.ready_next_round(result), lambda *_: None, self.error)
 
     def show_candidates(self, q: int, ids: list[str], round_index: int | None = None,
                         diversity: float | None = None) -> None:
         lib = self.project.library
-        clips = [self.bar_clip(q, segment_id) for segment_id in ids]
+        clips = [self.project.preview(q, segment_id) for segment_id in ids]
         from core.search import diversity as div
         state = self.project.feedback.get(q, {"round": 1})
         self.grid.show_candidates(q, state["round"] - 1 if round_index is None else round_index,
@@ -529,7 +518,8 @@ class MainWindow(QMainWindow):
         self.push(clear_pins(self.project))
 
     def change_parameters(self, values: dict) -> None:
-        if any(getattr(self.project, k) != v for k, v in values.items()):
+        held = {**self.project.parameters_of(), "rho": self.project.rho, "count": self.project.count}
+        if any(held.get(k) != v for k, v in values.items()):
             self.push(set_parameters(self.project, **values))
 
     def change_tags(self, tags: dict) -> None:
@@ -550,7 +540,7 @@ class MainWindow(QMainWindow):
 
     # -- generate ----------------------------------------------------------------------------------------
     def generate(self) -> None:
-        if self.project._raw_song is None:
+        if not self.project.song_analysed:
             return
         if self.busy or self.preparing is not None:  # e.g. the method changed again: run after it
             if self.preparing is not None:
@@ -559,23 +549,26 @@ class MainWindow(QMainWindow):
             return
         self.busy = True
         self.status("Generating…")
+        # what the worker computes is fixed here (``GenerationJob``): the document may change while
+        # it runs (the method chosen again, say), and a plan of a method the dialog below was not
+        # made for would train a model with no progress shown
         project = self.project
-        # what the worker computes is fixed here: the document may change while it runs (the
-        # method chosen again, say), and a plan of the method the dialog below was not made for
-        # would train a model with no progress shown
-        method, library, request = project.method_object(), project.library, project.request()
+        try:
+            job = project.generation_job()
+        except ChoreoError as exc:
+            self.busy = False
+            self.error(str(exc))
+            return
+        cancel = threading.Event()
         dialog = None
-        if method.needs_preparation(library):  # e.g. a model to train on this library, once
-            dialog = QProgressDialog(f"Preparing {method.title} for this library…", "", 0, 1000, self)
+        if job.needs_preparation():  # e.g. a model to train on this library, once
+            dialog = QProgressDialog(f"Preparing {job.method.title} for this library…", "Cancel", 0, 1000, self)
             dialog.setObjectName("method-preparation")
-            dialog.setCancelButton(None)
             dialog.setWindowModality(Qt.WindowModal)
+            dialog.setAutoClose(False)
+            dialog.setAutoReset(False)
+            dialog.canceled.connect(cancel.set)  # the Cancel button and Escape
             dialog.show()
-
-        def work(progress):
-            method.prepare(library, progress)
-            plan = method.generate(request)
-            return plan, project.stitch_plan(plan)
 
         def finish():
             self.busy = False
@@ -585,33 +578,43 @@ class MainWindow(QMainWindow):
                 self.generate_again = False
                 QTimer.singleShot(0, self.generate)
 
-        def done(result):
+        def done(made):
             again = self.generate_again
             finish()
             if project is not self.project:
                 return
-            plan, dance = result
-            project.set_plan(plan, dance)
-            self.status(f"Generated with {plan.method}: {len(plan.placements)} placements, "
-                        f"total cost {plan.total_cost:.3f}")
+            project.adopt(made)
+            self.show_warnings(made.warnings)
+            self.status(f"Generated with {made.plan.method}: {len(made.plan.placements)} placements, "
+                        f"total cost {made.plan.total_cost:.3f}")
             if not again:
-                self.prepare_edits(method, request)
+                self.prepare_edits(job)
 
         def failed(message):
             finish()
-            self.error(message)
+            self.status(message) if cancel.is_set() else self.error(message)
 
         def progress(fraction, message):
-            if dialog is not None:
+            if dialog is not None and not cancel.is_set():
                 dialog.setValue(int(1000 * fraction))
                 dialog.setLabelText(message)
 
-        self.run(work, done, failed, progress)
+        self.run(lambda report: job.run(report, cancel.is_set), done, failed, progress)
 
-    def prepare_edits(self, method, request) -> None:
+    def show_warnings(self, warnings: list[str]) -> None:
+        """What the engine warned about while it made the dance (it was made all the same)."""
+        if warnings:
+            self.statusBar().showMessage(warnings[-1], 15000)
+            box = QMessageBox(QMessageBox.Information, "Choreo Studio",
+                              "The dance was made, with these warnings:\n\n" + "\n".join(warnings), QMessageBox.Ok, self)
+            box.setObjectName("generation-warnings")
+            box.setAttribute(Qt.WA_DeleteOnClose)
+            box.open()
+
+    def prepare_edits(self, job) -> None:
         """Idle time after a generate: the method readies itself for the next pin change
-        (``Method.prepare_edits``) on a worker; a generate asked for meanwhile stops it and runs
-        after it. It only saves time later, so a failure is logged, not shown."""
+        (``GenerationJob.prepare_edits``) on a worker; a generate asked for meanwhile stops it and
+        runs after it. It only saves time later, so a failure is logged, not shown."""
         stop = self.preparing = threading.Event()
 
         def finish(_=None):
@@ -621,17 +624,17 @@ class MainWindow(QMainWindow):
                 QTimer.singleShot(0, self.generate)
 
         def failed(message):
-            log.warning("readying %s for the next change failed: %s", method.name, message)
+            log.warning("readying %s for the next change failed: %s", job.method.name, message)
             finish()
 
-        self.run(lambda progress: method.prepare_edits(request, stop.is_set), finish, failed)
+        self.run(lambda progress: job.prepare_edits(stop.is_set), finish, failed)
 
     # -- transport ------------------------------------------------------------------------------------------
     def _tick(self) -> None:
         t = self.player.position()
         if self.player.playing or self.timeline.playhead != t:
             self.timeline.set_playhead(t)
-        if self.project._song is not None:
+        if self.project.song_analysed:
             self.time_label.setText(time_readout(t, self.project.song.grid))
         if not self.exporting:  # the export's renderer and encoder get both cores meanwhile
             self.viewport.tick()

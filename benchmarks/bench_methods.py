@@ -75,7 +75,7 @@ def method_timings(tmp: Path, lib: Library, bars: int) -> dict:
     out = {}
     for name in METHODS:
         p = Project(song_path=str(song), method=name)
-        p._library = lib
+        p.library = lib
         p.song  # the song analysis is shared by every method, not timed
         cold, peak, plan = timed_generate(p)
         p.pins = {bars // 2: lib.segments[11].id}
@@ -90,7 +90,7 @@ def quality_by_method(demo: Library) -> dict:
     out = {}
     for name in METHODS:
         p = Project(song_path=str(demo_song()), method=name)
-        p._library = demo
+        p.library = demo
         p.generate()
         motion, seams = p.dance()
         out[name] = {k: (round(v, 4) if isinstance(v, float) else v)
@@ -114,7 +114,7 @@ def style_fidelity(tmp: Path) -> dict:
         for unit in ("novelty", "bar"):
             p = Project(song_path=str(held.with_suffix(".wav")), beats_per_bar=meta["beats_per_bar"],
                         method="similarity", method_parameters={"similarity": {"unit": unit}})
-            p._library = lib
+            p.library = lib
             plan = p.generate()
             right = sum(q.duration for q in plan.placements
                         if lib.dances[lib.dance_index(q.dance, q.mirrored)].tags["style"] == style)

@@ -37,9 +37,9 @@ def main() -> None:
     kernels.wait_until_loaded()  # as the studio loads it once it is up
     p = Project(song_path=str(demo_song()))
     if "--dances" in sys.argv:
-        p._library = dance_library(int(sys.argv[sys.argv.index("--dances") + 1]))
+        p.library = dance_library(int(sys.argv[sys.argv.index("--dances") + 1]))
     else:
-        p._library = load_library(demo_library_path())
+        p.library = load_library(demo_library_path())
     p.generate()
     stitch = "--stitch" in sys.argv
     if not stitch:

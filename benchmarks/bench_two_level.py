@@ -1,6 +1,6 @@
 """The two-level choreographer as the paper evaluates it, printed as JSON.
 
-    python benchmarks/bench_two_level.py [LIBRARY_FOLDER ...] [--song SONG] [--dances N]
+    python benchmarks/bench_two_level.py [LIBRARY_FOLDER ...] [--song SONG] [--dances N] [--threads]
 
 For the built-in demo library and for each library folder given: the training time
 (cold cache, the default 50 transformer and 200 autoencoder epochs, 2 CPU threads),
@@ -8,7 +8,9 @@ and on the song (default: the demo song) the Beat Coverage and Beat Hit Rate of 
 quality report, the motion diversity (mean pairwise distance between the mean word
 embeddings of dances made with five seeds), the run time per word of the
 choreographer, the matcher and the synchroniser, and the ablation that leaves each
-component out in turn. ``--dances N`` adds a library of N demo-style dances (22 bars each,
+component out in turn. First, and alone with ``--threads``: a short training of the demo's
+models with one PyTorch thread and with its default threads, idle and with the other core
+busy (``training_threads``). ``--dances N`` adds a library of N demo-style dances (22 bars each,
 without music) made for the purpose: the issue's 30-dance training target.
 """
 from __future__ import annotations
@@ -60,6 +62,33 @@ def evaluate(song: str, library: str | None) -> dict:
     return out
 
 
+def training_threads(epochs: int = 4, autoencoder_epochs: int = 20) -> dict:
+    """Seconds to train the demo library's models (a short training), with one intra-op thread
+    (``models.TRAINING_THREADS = 1``, the default) and with PyTorch's default threads, each with
+    the machine idle and with the other core kept busy by another process."""
+    import subprocess
+    from core.library import load_library
+    from core.methods.two_level import models
+    from core.methods.two_level.vocabulary import train_models
+    from resources.demo import demo_library_path
+    lib = load_library(demo_library_path())
+    out = {"epochs": epochs, "autoencoder_epochs": autoencoder_epochs}
+    for load in ("idle", "other core busy"):
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if load != "idle" else None
+        try:
+            for threads in (1, 0):
+                models.TRAINING_THREADS = threads
+                start = time.perf_counter()
+                train_models(lib, epochs, autoencoder_epochs)
+                out[f"{load}, {'one thread' if threads == 1 else 'default threads'}_s"] = \
+                    round(time.perf_counter() - start, 1)
+        finally:
+            models.TRAINING_THREADS = 1
+            if busy is not None:
+                busy.kill()
+    return out
+
+
 def main(argv: list[str]) -> list[dict]:
     from resources.demo import demo_song
     song = str(demo_song())
@@ -75,7 +104,9 @@ def main(argv: list[str]) -> list[dict]:
         write_dances(folder, [DANCE_TEMPI[i % len(DANCE_TEMPI)] + 2 * (i // len(DANCE_TEMPI)) for i in range(int(n))],
                      music=False)
         argv.append(str(folder))
-    return [evaluate(song, None)] + [evaluate(song, folder) for folder in argv]
+    if "--threads" in argv:
+        return [training_threads()]
+    return [training_threads(), evaluate(song, None)] + [evaluate(song, folder) for folder in argv]
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from .errors import ChoreoError
 def _progress(fraction: float, message: str) -> None:
     if sys.stderr.isatty():
         bar = "#" * int(30 * fraction)
-        sys.stderr.write(f"\r[{bar:<30}] {fraction * 100:5.1f}% {message[:40]:<40}")
+        sys.stderr.write(f"\r[{bar:<30}] {fraction * 100:5.1f}% {message[:60]:<60}")
         if fraction >= 1:
             sys.stderr.write("\n")
         sys.stderr.flush()
@@ -146,7 +146,7 @@ def _project(args):
         tag_mask(lib, tags)
     project = Project(song_path=str(args.song), library_path=args.library, beats_per_bar=args.beats_per_bar,
                       bpm=args.bpm, method=args.method, method_parameters={args.method: params}, tags=tags)
-    project._library = lib
+    project.library = lib
     return project
 
 
@@ -205,7 +205,7 @@ def cmd_generate(args) -> None:
         if not 0 <= q < song.n_bars:
             raise ChoreoError(f"--pin {q}=...: the song has bars 0-{song.n_bars - 1}")
     project.pins = pins
-    plan = project.generate()
+    plan = project.generate(progress=_progress)
     dance, seams = project.dance(fps=args.fps)
     notes = write_bvh(args.out, dance)
     for n in notes:
@@ -228,14 +228,10 @@ def cmd_train(args) -> None:
         raise ChoreoError(f"method two-level {reason}")
     from .methods.two_level.vocabulary import library_models, model_path, save_models
     lib = _load_lib(args.lib)
+    from .generation import with_time_left
     cached = model_path(lib, args.epochs, args.autoencoder_epochs).is_file() and not args.retrain
     start = time.monotonic()
-
-    def report(fraction: float, message: str) -> None:
-        elapsed = time.monotonic() - start
-        eta = f"ETA {elapsed * (1 - fraction) / fraction:4.0f} s " if fraction > 0.02 else ""
-        _progress(fraction, eta + message)
-    models = library_models(lib, args.epochs, report, args.retrain, args.autoencoder_epochs)
+    models = library_models(lib, args.epochs, with_time_left(_progress), args.retrain, args.autoencoder_epochs)
     if args.out:
         save_models(Path(args.out), models)
     loss = f", final loss {models['loss'][-1]:.4g}" if models["loss"] else ""
@@ -316,7 +312,7 @@ def cmd_demo(args) -> None:
         from .project import Project
         kernels.load_in_background()
         _load_lib(None)
-        Project(song_path=str(demo_song())).compute_plan()
+        Project(song_path=str(demo_song())).generation_job().run()
         kernels.wait_until_loaded()
         print("the demo is ready")
         return

@@ -220,6 +220,20 @@ class Plan:
                 out[i] = replace(b, blend_in=min(transition, b.duration))
         return replace(self, placements=out)
 
+    def with_every_seam_joined(self, transition: float) -> "Plan":
+        """The plan with a correction window wherever a seam has none on either side (the windows
+        it has are kept): as ``with_blends`` places them, joined by inertialisation."""
+        out = list(self.placements)
+        for i in range(1, len(out)):
+            a, b = out[i - 1], out[i]
+            if a.blend_out > 0 or b.blend_in > 0:
+                continue
+            if b.pinned and not a.pinned:
+                out[i - 1] = replace(a, blend_out=min(transition, a.duration - a.blend_in))
+            else:
+                out[i] = replace(b, blend_in=min(transition, b.duration - b.blend_out), join="inertialise")
+        return replace(self, placements=out)
+
     def to_json(self) -> dict:
         data = {"method": self.method, "parameters": dict(self.parameters), "total_cost": float(self.total_cost),
                 "placements": [p.to_json() for p in self.placements], "segment_usage": self.segment_usage()}

@@ -27,7 +27,7 @@ import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -43,6 +43,9 @@ from .motion.skeleton import Motion
 from .plan import Pin, Placement, Plan, PlanError
 from .search import DEFAULT_COUNT, DEFAULT_RHO, MAX_COUNT, MIN_COUNT, SearchResult, search_round
 from .stitch import Stitched
+
+if TYPE_CHECKING:
+    from .generation import Generated, GenerationJob
 
 FORMAT = "choreo-project"
 VERSION = 2
@@ -142,6 +145,11 @@ class Project:
                 self._library = open_library(self.library_path)
         return self._library
 
+    @library.setter
+    def library(self, lib: Library) -> None:
+        """The library of ``library_path`` (or the demo), already opened by the caller."""
+        self._library = lib
+
     @property
     def song(self) -> SongAnalysis:
         """The song on the document's grid (its meter, first downbeat and tempo corrections)."""
@@ -182,15 +190,25 @@ class Project:
                 if q < song.n_bars]
         return Request(song, lib, pins, tag_mask(lib, self.tags) if self.tags else None)
 
-    # -- operations ----------------------------------------------------------------------------------
-    def generate(self) -> Plan:
-        """Make the dance with the current method, every pin kept; the plan is kept on the document."""
-        return self.set_plan(self.compute_plan())
+    @property
+    def song_analysed(self) -> bool:
+        """Whether the song's analysis is at hand (``song`` then costs nothing)."""
+        return self._raw_song is not None
 
-    def compute_plan(self) -> Plan:
-        """The current method's plan, without changing the document (safe in a worker thread
-        while the document is not edited; it only fills caches)."""
-        return self.method_object().generate(self.request())
+    # -- operations ----------------------------------------------------------------------------------
+    def generation_job(self) -> "GenerationJob":
+        """What a Generate computes with the document as it is now (``core.generation``); safe to
+        run in a worker thread, it changes nothing on the document until ``adopt``."""
+        from .generation import GenerationJob
+        return GenerationJob(self)
+
+    def generate(self, progress=None) -> Plan:
+        """Make the dance with the current method, every pin kept; the plan is kept on the document."""
+        return self.adopt(self.generation_job().run(progress))
+
+    def adopt(self, generated: "Generated") -> Plan:
+        """Make a ``GenerationJob``'s result the document's dance."""
+        return self.set_plan(generated.plan, generated.dance)
 
     def set_plan(self, plan: Plan, dance: "StitchedDance | None" = None) -> Plan:
         """Adopt ``plan``, with its ``stitch_plan`` result when one was made (e.g. in a worker)."""
@@ -250,9 +268,15 @@ class Project:
         return self._quality_of(dance.motion, dance.seams, dance.plan)
 
     def _quality_of(self, motion: Motion, seams: np.ndarray, plan: Plan | None = None) -> dict:
-        from .quality import evaluate, foot_skating_baselines
+        from .motion.kinematics import joint_positions
+        from .quality import evaluate, seam_step_ratio, source_baselines
+        from .stitch import TRANSITION
         report = evaluate(motion, self.library.roles, self.song.grid.beats, seams)
-        report.update(foot_skating_baselines(self.library, plan or self.plan, self.song.features.duration))
+        baselines = source_baselines(self.library, plan or self.plan, self.song.features.duration)
+        report["seam_step_ratio"] = seam_step_ratio(joint_positions(motion), seams,
+                                                    baselines["source_largest_step"],
+                                                    int(np.ceil(TRANSITION * motion.fps)))
+        report.update(baselines)
         return report
 
     def bar_placement(self, bar: int) -> Placement | None:
@@ -328,6 +352,24 @@ class Project:
         state["round"] += 1
         self.changed("feedback")
         return result
+
+    def preview(self, bar: int, segment_id: str) -> tuple:
+        """(skeleton, joint positions [T, J, 3], fps) of a library segment resized to ``bar``, its
+        first frame over the origin: what a candidate's preview shows."""
+        from .motion.kinematics import joint_positions, resample
+        lib = self.library
+        a, b = self.song.grid.bars[bar]
+        clip = lib.clip(lib.index(segment_id))
+        times = np.arange(int((b - a) * lib.fps)) / lib.fps * clip.duration / (b - a)
+        pos = joint_positions(resample(clip, times))
+        pos -= pos[:1, :1] * [1, 0, 1]
+        return lib.skeleton, pos, lib.fps
+
+    def ready_next_round(self, result: SearchResult) -> None:
+        """Compute now what the next feedback round of the bar reads of these candidates (their
+        shape distances, kept by the library), e.g. in a worker while the user looks at them."""
+        if result.candidates:
+            self.library.least_shape_distance(result.candidates)
 
     # -- files -----------------------------------------------------------------------------------
     def to_json(self) -> dict:

@@ -8,7 +8,9 @@
 - Beat Alignment Score (AIST++): mean over kinematic beats of exp(-d^2 / (2 sigma^2)),
   d the distance to the nearest music beat, sigma = 0.1 s;
 - seam quality: mean joint acceleration and largest per-frame position step at
-  segment seams, divided by the same inside segments (1 means seamless);
+  segment seams, divided by the same inside segments (1 means seamless); and the seam
+  step ratio: the largest joint displacement from a frame to the next within a join
+  window of a seam, over the largest of the source frames as the plan plays them;
 - foot skating: mean horizontal speed of a foot while it is in ground contact
   (lower than 3 % of the skeleton's scale above the floor), in scales per second;
 - diversity: mean pairwise distance of motion feature vectors across dances.
@@ -75,6 +77,41 @@ def seam_quality(motion: Motion, seams: np.ndarray) -> dict[str, float]:
             "seam_jump_ratio": float(step[jumps].max() / max(np.percentile(step[~jumps], 99), 1e-12))}
 
 
+def joint_steps(positions: np.ndarray) -> np.ndarray:
+    """The largest joint displacement [T - 1] from each frame to the next, of positions [T, J, 3]."""
+    return np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=1)
+
+
+def near_seams(n_steps: int, seams: np.ndarray, frames: int) -> np.ndarray:
+    """[n_steps] bool: the frame pairs (t, t + 1) within ``frames`` of a seam, the pair that
+    straddles it (seam - 1, seam) included."""
+    near = np.zeros(n_steps + 1, int)
+    seams = np.asarray(seams, int)
+    np.add.at(near, np.clip(seams - 1 - frames, 0, n_steps), 1)
+    np.add.at(near, np.clip(seams + frames, 0, n_steps), -1)
+    return np.cumsum(near)[:n_steps] > 0
+
+
+def source_steps(positions: np.ndarray, seams: np.ndarray) -> float:
+    """The largest joint displacement from one frame to the next of source frames played as a
+    plan places them (positions [T, J, 3], the placements cut together at ``seams``), over the
+    frame pairs that do not straddle a seam: how fast the sources themselves move."""
+    steps = joint_steps(positions)
+    inside = np.ones(len(steps), bool)
+    seams = np.asarray(seams, int)
+    inside[seams[(seams >= 1) & (seams <= len(steps))] - 1] = False
+    return float(steps[inside].max()) if inside.any() else 0.0
+
+
+def seam_step_ratio(positions: np.ndarray, seams: np.ndarray, sources: float, frames: int) -> float:
+    """The largest joint displacement from a frame to the next within ``frames`` of a seam, of a
+    dance's positions [T, J, 3], over the sources' own largest (``source_steps``): above 1 a
+    seam moves a joint faster than any source frame does (a snap)."""
+    steps = joint_steps(positions)
+    near = near_seams(len(steps), seams, frames)
+    return float(steps[near].max() / max(sources, 1e-12)) if near.any() else 0.0
+
+
 def diversity(features: np.ndarray) -> float:
     """Mean pairwise Euclidean distance of feature vectors [N, D]."""
     n = len(features)
@@ -106,9 +143,11 @@ def library_foot_skating(lib) -> float:
     return lib.foot_skating
 
 
-def foot_skating_baselines(lib, plan, duration: float) -> dict[str, float]:
-    """What a dance's foot skating compares with: the library's own dances, and the plan's source
-    spans played as they are (cut together, no joins, no foot clean-up, at the plan's speeds)."""
+def source_baselines(lib, plan, duration: float) -> dict[str, float]:
+    """What a dance compares with: the plan's source spans played as they are (cut together, no
+    joins, no foot clean-up, at the plan's speeds): their foot skating and their largest joint
+    step (``source_steps``); and the library's own dances' foot skating."""
     from .stitch import assemble
-    sources, _ = assemble(lib, plan, duration=duration, join="cut", feet=False)
-    return {"foot_skating_sources": foot_skating(sources, lib.roles), "foot_skating_library": library_foot_skating(lib)}
+    sources, seams = assemble(lib, plan, duration=duration, join="cut", feet=False)
+    return {"foot_skating_sources": foot_skating(sources, lib.roles), "foot_skating_library": library_foot_skating(lib),
+            "source_largest_step": source_steps(joint_positions(sources), seams)}

@@ -92,7 +92,7 @@ def test_choosing_another_method_regenerates_with_the_pins_kept(window, qtbot):
     qtbot.waitUntil(lambda: not w.busy and w.project.plan is not None and w.project.plan.method == "random",
                     timeout=30000)
     assert w.project.method == "random" and w.project.plan.placements[1].segment == pinned
-    assert not w.inspector.beta.isEnabled()
+    assert w.inspector.parameter_editor("beta") is None and w.inspector.parameter_editor("seed") is not None
     w.undo.undo()
     qtbot.waitUntil(lambda: not w.busy and w.project.plan.method == "authoring", timeout=30000)
     assert combo.currentData() == "authoring" and w.project.pins == {1: pinned}
@@ -637,3 +637,126 @@ def test_the_idle_work_after_a_generate_gives_way_to_the_next_one(window, qtbot,
     qtbot.waitUntil(stopped.is_set, timeout=5000)
     qtbot.waitUntil(lambda: w.project.plan.placements[1].segment == pinned and len(calls) == 2, timeout=30000)
     assert calls[1].pinned_bars() == {1: w.project.library.index(pinned)}
+
+
+def visible_messages(w):
+    from PySide6.QtWidgets import QMessageBox
+    return [b.text() for b in w.findChildren(QMessageBox) if b.isVisible()]
+
+
+def test_every_method_of_the_method_box_generates_with_the_pin_kept_and_no_error(window, qtbot):
+    """The method box stepped through with the keyboard, as a user does: each method the studio
+    lists makes its dance with the pinned bar kept, and nothing goes wrong on screen."""
+    from core.methods import METHODS
+    w = window
+    w.project.method_parameters["two-level"] = {"epochs": 2, "autoencoder_epochs": 4}  # a quick training
+    pinned = w.project.library.segments[9].id
+    w.select_bar(1)
+    w.grid.selected = pinned
+    w.grid.set_button.click()
+    combo = w.inspector.method
+    for name in list(METHODS)[1:]:
+        if METHODS[name].unavailable():
+            continue
+        combo.setFocus()
+        while combo.currentData() != name:
+            qtbot.keyClick(combo, Qt.Key_Down)
+        qtbot.waitUntil(lambda: not w.busy and w.project.plan is not None and w.project.plan.method == name,
+                        timeout=300000)
+        assert getattr(w, "last_error", None) is None and visible_messages(w) == [], name
+        assert w.project.bar_placement(1).pinned and w.project.bar_placement(1).segment == pinned, name
+
+
+def test_a_project_saved_with_the_features_method_opens_and_generates_in_the_studio(window, qtbot, tmp_path):
+    w = window
+    w.change_method("features")
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan.method == "features", timeout=60000)
+    path = tmp_path / "features.choreo"
+    w.project.save(path)
+    w.undo.setClean()
+    w.open_path(str(path))
+    qtbot.waitUntil(lambda: w.ready and w.project.path == str(path), timeout=60000)
+    before = w.project.plan
+    w.generate_action.trigger()
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan is not before, timeout=60000)
+    assert w.project.plan.method == "features"
+    assert getattr(w, "last_error", None) is None and visible_messages(w) == []
+
+
+def test_a_long_training_shows_the_time_left_and_cancels_from_its_dialog(window, qtbot):
+    pytest.importorskip("torch")
+    from PySide6.QtWidgets import QProgressDialog, QPushButton
+    w = window
+    before = w.project.plan
+    w.project.method_parameters["two-level"] = {"epochs": 5000, "autoencoder_epochs": 5000}
+    w.change_method("two-level")
+    qtbot.waitUntil(lambda: w.findChild(QProgressDialog, "method-preparation") is not None, timeout=60000)
+    dialog = w.findChild(QProgressDialog, "method-preparation")
+    qtbot.waitUntil(lambda: "left)" in dialog.labelText(), timeout=120000)
+    cancel = next(b for b in dialog.findChildren(QPushButton) if b.text() == "Cancel")
+    qtbot.mouseClick(cancel, Qt.LeftButton)
+    qtbot.waitUntil(lambda: not w.busy, timeout=30000)  # within an epoch or so, not 5,000 of them
+    assert w.project.plan is before and not dialog.isVisible()
+    assert "cancelled" in w.statusBar().currentMessage()
+    assert getattr(w, "last_error", None) is None
+
+
+def test_a_warning_of_the_engine_while_it_generates_is_shown_in_the_studio(window, qtbot, monkeypatch):
+    import logging
+    from core.methods.random_walk import RandomWalk
+    made = RandomWalk.generate
+
+    def warned(self, request):
+        logging.getLogger("choreo").warning("the library has no music")
+        return made(self, request)
+    monkeypatch.setattr(RandomWalk, "generate", warned)
+    w = window
+    w.change_method("random")
+    qtbot.waitUntil(lambda: any("the library has no music" in t for t in visible_messages(w)), timeout=60000)
+    assert w.project.plan.method == "random"
+
+
+def test_neither_the_studio_nor_the_command_line_reads_a_private_field_of_the_project(
+        qtbot, demo_library, demo_song_path, monkeypatch, tmp_path):
+    """Every attribute read and write of a Project is watched while a user session and CLI runs go on."""
+    import sys
+    from app.main import make_project
+    from app.window import MainWindow
+    from core.cli import main
+    from core.project import Project
+    touched = []
+    read, write = object.__getattribute__, object.__setattr__
+
+    def note(name):
+        if name.startswith("_") and not name.startswith("__"):
+            caller = sys._getframe(2).f_globals.get("__name__", "")
+            if caller.startswith("app") or caller == "core.cli":
+                touched.append((caller, name))
+
+    def watched_read(self, name):
+        note(name)
+        return read(self, name)
+
+    def watched_write(self, name, value):
+        note(name)
+        write(self, name, value)
+    monkeypatch.setattr(Project, "__getattribute__", watched_read)
+    monkeypatch.setattr(Project, "__setattr__", watched_write)
+    w = MainWindow(make_project(None))
+    qtbot.addWidget(w, before_close_func=lambda w: w.undo.setClean())
+    w.show()
+    qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    w.select_bar(2)
+    w.grid.search.click()
+    w.grid.selected = w.grid.cells[0].segment_id
+    w.grid.set_button.click()
+    w.preview_candidate(w.grid.cells[1].segment_id)
+    before = w.project.plan
+    w.generate_action.trigger()
+    qtbot.waitUntil(lambda: not w.busy and w.project.plan is not before, timeout=60000)
+    w.project.path = str(tmp_path / "p.choreo")
+    assert w.save()
+    song = str(demo_song_path)
+    assert main(["generate", song, "--out", str(tmp_path / "d.bvh"), "--pin", f"1={demo_library.segments[4].id}"]) == 0
+    assert main(["search", song, "--bar", "1"]) == 0
+    assert touched == []

@@ -109,7 +109,7 @@ def test_correlations_find_a_motion_feature_that_follows_a_music_feature(demo_li
 def test_units_of_four_bars_dance_runs_of_four_consecutive_source_bars(demo_library, demo_song_path):
     from core.project import Project
     p = Project(song_path=str(demo_song_path), method="features", method_parameters={"features": {"unit_bars": 4}})
-    p._library = demo_library
+    p.library = demo_library
     pinned = demo_library.segments[50].id
     p.pins = {6: pinned}
     plan = p.generate()
@@ -133,7 +133,7 @@ def test_a_song_that_repeats_itself_gets_repeated_moves(demo_library, tmp_path, 
     reuse = {}
     for method in ("features", "authoring"):
         p = Project(song_path=str(tmp_path / "twice.wav"), method=method)
-        p._library = demo_library
+        p.library = demo_library
         seg = p.generate().segment_ids
         bars = p.song.grid.bars
         offset = int(np.argmin(np.abs(bars[:, 0] - (bars[0, 0] + len(half) / SR))))

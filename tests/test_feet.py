@@ -74,7 +74,7 @@ def test_a_target_out_of_reach_stops_short_instead_of_snapping_the_knee(demo_lib
 def test_stitched_dances_skate_less_than_their_sources(demo_library, demo_song_path):
     from core.project import Project
     p = Project(song_path=str(demo_song_path))
-    p._library = demo_library
+    p.library = demo_library
     p.generate()
     report = p.quality_report()
     assert report["foot_skating"] < report["foot_skating_sources"]
@@ -89,7 +89,7 @@ def test_on_real_mocap_the_dance_skates_no_more_than_the_librarys_own_dances(sha
     for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
         (tmp_path / f.name).write_bytes(f.read_bytes())
     p = Project(song_path=str(demo_song_path))
-    p._library = build_library(tmp_path, bpm=120)
+    p.library = build_library(tmp_path, bpm=120)
     p.generate()
     report = p.quality_report()
     assert report["foot_skating"] <= report["foot_skating_library"]

@@ -20,7 +20,7 @@ ALL = list(METHODS)
 def project(demo_song_path, demo_library):
     def make(method, pins=None, **params):
         p = Project(song_path=str(demo_song_path), method=method, method_parameters={method: params})
-        p._library = demo_library
+        p.library = demo_library
         p.pins = dict(pins or {})
         return p
     return make
@@ -73,7 +73,7 @@ def test_every_methods_plan_saves_loads_and_exports(project, demo_library, metho
     plan = p.generate()
     p.save(tmp_path / "p.choreo")
     again = Project.load(tmp_path / "p.choreo")
-    again._library = demo_library
+    again.library = demo_library
     assert again.method == method and again.restore_plan().to_json() == plan.to_json()
     motion, _ = again.dance()
     write_bvh(tmp_path / "d.bvh", motion)
@@ -164,7 +164,7 @@ def test_a_version_1_project_loads_its_parameters_and_plan_of_ids(project, demo_
           "plan": ids}
     (tmp_path / "old.choreo").write_text(json.dumps(v1))
     old = Project.load(tmp_path / "old.choreo")
-    old._library = demo_library
+    old.library = demo_library
     assert old.parameters_of("authoring")["beta"] == 0.7 and old.rho == 0.4 and old.count == 5
     plan = old.restore_plan()
     assert plan.segment_ids == ids and plan.placements[3].pinned

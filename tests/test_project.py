@@ -9,7 +9,7 @@ from core.project import Project, ProjectError, clear_pins, set_grid, set_parame
 @pytest.fixture
 def project(demo_song_path, demo_library):
     p = Project(song_path=str(demo_song_path))
-    p._library = demo_library
+    p.library = demo_library
     return p
 
 
@@ -92,7 +92,7 @@ def test_save_and_load_give_the_same_document(project, tmp_path):
     path = tmp_path / "song.choreo"
     project.save(path)
     again = Project.load(path)
-    again._library = project.library
+    again.library = project.library
     assert again.to_json() == project.to_json()
     assert again.restore_plan().to_json() == project.plan.to_json()
 

@@ -27,7 +27,7 @@ def project_for(styles, style, method="similarity", **params):
     lib, songs, _ = styles
     song, meter = songs[style]
     p = Project(song_path=str(song), beats_per_bar=meter, method=method, method_parameters={method: params})
-    p._library = lib
+    p.library = lib
     return p
 
 

@@ -149,7 +149,7 @@ def reuses_matching_whole_stitches(lib, song_path, seed: int, pins: int) -> int:
     from core.project import Project, set_pin
     from core.stitch import stitch
     p = Project(song_path=str(song_path))
-    p._library = lib
+    p.library = lib
     p.generate()
     duration = p.song.features.duration
     last = stitch(lib, p.plan, duration=duration)

@@ -121,7 +121,9 @@ class FeatureMatching(Method):
             q = stop
         return out
 
-    def prepare(self, request: Request) -> dict:
+    def context(self, request: Request) -> dict:
+        """What the search of one request reads: the song's and the library's units, their
+        normalised features and fits, the motion graph and the correlations."""
         lib, song = request.library, request.song
         f = lib.features
         bars = song.grid.bars
@@ -270,7 +272,7 @@ class FeatureMatching(Method):
         return best
 
     def generate(self, request: Request) -> Plan:
-        ctx = self.prepare(request)
+        ctx = self.context(request)
         bars = request.bars
         pins = request.pinned_bars()
         kept = self.search(ctx, len(ctx["units"]), ctx["pins"])
@@ -289,7 +291,7 @@ class FeatureMatching(Method):
     def step(self, request: Request, previous: Placement | None, start: float, end: float) -> Placement:
         """Live: the successor of ``previous`` whose motion features best follow this bar's music by the
         library's regressions (progression needs the whole song)."""
-        ctx = FeatureMatching(**{**self.params, "unit_bars": 1}).prepare(request)  # live: one bar at a time
+        ctx = FeatureMatching(**{**self.params, "unit_bars": 1}).context(request)  # live: one bar at a time
         lib = request.library
         bars = request.bars
         q = int(np.argmin(np.abs(bars[:, 0] - start)))

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from ...plan import Placement, Plan
+from ...stitch import TRANSITION
 from ..base import Method, MethodError, Parameter, Request, pin_placement
 from .matcher import expected_lma, length_ratios, match
 from .pose import pose_vectors, word_tensor
@@ -80,7 +81,9 @@ class TwoLevel(Method):
         placements += [pin_placement(request, p) for p in pins]
         placements.sort(key=lambda p: p.start)
         self.timings, self.chosen = session.timings, session.chosen
-        return Plan(self.name, dict(self.params), placements, 0.0, bar_based=False)
+        # the synchroniser joins the words it overlaps; a pin's edges and a gap's first word
+        # get the engine's correction window
+        return Plan(self.name, dict(self.params), placements, 0.0, bar_based=False).with_every_seam_joined(TRANSITION)
 
     def step(self, request: Request, previous: Placement | None, start: float, end: float) -> Placement:
         """One word danced over [start, end), predicted from the previous placement, its

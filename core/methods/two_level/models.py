@@ -17,8 +17,9 @@ epoch, 50 epochs.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import torch
@@ -30,6 +31,8 @@ LEARNING_RATE = 0.003
 DECAY = float(np.exp(-0.05))
 BATCH = 32
 EPOCHS = 50
+# 1: PyTorch's intra-op threads off while training; 0: its default (every core)
+TRAINING_THREADS = 1
 
 Progress = Callable[[float, str], None]
 
@@ -90,10 +93,31 @@ class TrainingLog:
     validation: list[float] = field(default_factory=list)
 
 
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """PyTorch on one intra-op thread while the block runs. These models are small: splitting
+    each batch's operations over threads costs more in hand-offs than it gains, and with the
+    other core busy the threads wait on each other (benchmarks/bench_two_level.py times both)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def _fit(model: nn.Module, inputs: torch.Tensor, targets: torch.Tensor, loss_of: Callable, epochs: int,
          lr: float, seed: int, progress: Progress | None, what: str,
          validation: tuple[torch.Tensor, torch.Tensor] | None = None) -> TrainingLog:
-    """Adam (0.9, 0.999, 1e-8), batches of BATCH, the learning rate decayed by DECAY per epoch."""
+    """Adam (0.9, 0.999, 1e-8), batches of BATCH, the learning rate decayed by DECAY per epoch,
+    on ``TRAINING_THREADS`` intra-op threads."""
+    with one_thread() if TRAINING_THREADS == 1 else nullcontext():
+        return _epochs(model, inputs, targets, loss_of, epochs, lr, seed, progress, what, validation)
+
+
+def _epochs(model: nn.Module, inputs: torch.Tensor, targets: torch.Tensor, loss_of: Callable, epochs: int,
+            lr: float, seed: int, progress: Progress | None, what: str,
+            validation: tuple[torch.Tensor, torch.Tensor] | None) -> TrainingLog:
     generator = torch.Generator().manual_seed(seed)
     optimiser = torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.999), eps=1e-8)
     schedule = torch.optim.lr_scheduler.ExponentialLR(optimiser, DECAY)
