@@ -184,9 +184,11 @@ def _joined(lib: Library, placements: Sequence[Placement], fps: float, frame0: i
     return dance, seams + frame0, start, stay
 
 
-def _held(lib: Library, placements: Sequence[Placement], dance: Motion, contacts: np.ndarray, frame0: int) -> Motion:
+def _held(lib: Library, placements: Sequence[Placement], dance: Motion, contacts: np.ndarray, frame0: int,
+          cut: tuple[bool, bool] = (False, False)) -> Motion:
     """``dance`` (song frames frame0 on) with its planted feet held (``core.motion.feet``); a
-    pinned span keeps its own joint rotations, except in the join windows at its edges."""
+    pinned span keeps its own joint rotations, except in the join windows at its edges. ``cut``:
+    ``dance`` is a stretch of the whole one, cut before (after) it where no foot is held."""
     fps, n = dance.fps, dance.n_frames
     editable = np.ones(n, bool)
     for p in placements:
@@ -194,7 +196,7 @@ def _held(lib: Library, placements: Sequence[Placement], dance: Motion, contacts
             lo = int(np.ceil((p.start + p.blend_in) * fps - 1e-9)) - frame0
             hi = int(np.ceil((p.end - p.blend_out) * fps - 1e-9)) - frame0
             editable[max(lo, 0):max(hi, 0)] = False
-    return hold_planted_feet(dance, contacts, lib.roles, editable)
+    return hold_planted_feet(dance, contacts, lib.roles, editable, cut)
 
 
 def _same_motion(a: Placement, b: Placement) -> bool:
@@ -267,7 +269,8 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
                     s0, s1 = min(s0, int(h0)), max(s1, int(h1))
             spans.append((s0, s1))
         r0, r1 = min(s0 for s0, _ in spans), max(s1 for _, s1 in spans)
-        done = _held(lib, placements, Motion(lib.skeleton, fps, rot[r0:r1], trans[r0:r1]), contacts[r0:r1], r0)
+        done = _held(lib, placements, Motion(lib.skeleton, fps, rot[r0:r1], trans[r0:r1]), contacts[r0:r1], r0,
+                     (r0 > 0, r1 < n_frames))
         final = rot.copy()
         for side, (s0, s1) in zip(("left", "right"), spans):
             leg = [lib.roles[f"{side}_{j}"] for j in ("hip", "knee", "foot")]

@@ -12,8 +12,12 @@ The clean-up holds each planted foot as it is at its contact's flattest frame
 (heel and toe lowest): that position by two-bone IK of hip, knee and ankle (the
 knee stays in the plane it bends in, the reach is clamped so the knee never
 snaps straight) and that world orientation of the foot, blending in and out
-over BLEND frames around each contact. A foot that does not slide is left
-exactly as it is.
+over BLEND frames around each contact. The correction of the ankle's position
+changes by at most SPEED_OFF (the fastest a foot in contact moves) from one frame
+to the next (``rate_limited``), and the orientation follows it in proportion: a
+hold that must end sooner than its ramp (a pinned span begins, the held point is
+far from the foot after a seam) lets the foot slide there at that speed rather
+than snap. A foot that does not slide is left exactly as it is.
 """
 from __future__ import annotations
 
@@ -84,6 +88,49 @@ def hold_weights(contacts: np.ndarray) -> np.ndarray:
     return np.stack([_ramps(contacts[:, side])[0] for side in range(contacts.shape[1])], axis=1)
 
 
+def rate_limited(wanted: np.ndarray, zero: np.ndarray, step: float,
+                 zero_outside: tuple[bool, bool] = (False, False)) -> np.ndarray:
+    """The curve [T, D] nearest ``wanted`` [T, D] that changes by at most ``step`` (a Euclidean
+    length) from one frame to the next and is 0 where ``zero`` [T]: each frame's length capped
+    by ``step`` times its distance in frames to the nearest zero (``zero_outside``: also to the
+    frame just before or after the curve, when it is cut out of a longer one there), then a
+    forward and a backward
+    pass that move each frame towards the wanted value by at most ``step`` from its neighbour."""
+    T = len(wanted)
+    frames = np.arange(T)
+    far = 10 * T + 10
+    after = frames - np.maximum.accumulate(np.where(zero, frames, -1 if zero_outside[0] else -far))
+    before = np.minimum.accumulate(np.where(zero, frames, T if zero_outside[1] else far)[::-1])[::-1] - frames
+    cap = step * np.minimum(after, before).astype(float)
+    length = np.linalg.norm(wanted, axis=1)
+    capped = wanted * np.minimum(1.0, cap / np.maximum(length, 1e-300))[:, None]
+    # only runs whose wanted values change faster than ``step`` need the passes (a sequential
+    # recursion, so over those frames alone)
+    out = capped.copy()
+    jumps = np.flatnonzero(np.linalg.norm(np.diff(capped, axis=0), axis=1) > step * (1 + 1e-9))
+    if not len(jumps):
+        return out
+    runs = np.flatnonzero(zero)
+    for a, b in _runs_around(jumps, runs, T):
+        seq = out[a:b].tolist()
+        for order in (range(1, b - a), range(b - a - 2, -1, -1)):
+            for t in order:
+                prev = seq[t - 1] if order.step == 1 else seq[t + 1]
+                d = [x - y for x, y in zip(seq[t], prev)]
+                n = sum(x * x for x in d) ** 0.5
+                if n > step:
+                    seq[t] = [y + x * step / n for x, y in zip(d, prev)]
+        out[a:b] = seq
+    return out
+
+
+def _runs_around(jumps: np.ndarray, zeros: np.ndarray, T: int) -> list[tuple[int, int]]:
+    """The stretches [a, b) between zero frames (each bounded by them or the ends) holding a jump."""
+    bounds = np.concatenate([[-1], zeros, [T]])
+    k = np.searchsorted(bounds, jumps, side="right")
+    return [(int(bounds[i - 1]) + 1, int(bounds[i])) for i in np.unique(k)]
+
+
 def _chains(motion: Motion, roles: dict[str, int]) -> list[tuple[int, int, int]] | None:
     """(hip, knee, ankle) joint indices per side, or None when a leg is not a direct two-bone chain."""
     parents = motion.skeleton.parents
@@ -113,9 +160,10 @@ def _inverse(q: np.ndarray) -> np.ndarray:
 
 
 def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int],
-                      editable: np.ndarray | None = None) -> Motion:
+                      editable: np.ndarray | None = None, cut: tuple[bool, bool] = (False, False)) -> Motion:
     """The motion with each foot held where its contacts [T, 2] began (see the module docstring);
-    only frames where ``editable`` [T] is true change (e.g. not a pinned span)."""
+    only frames where ``editable`` [T] is true change (e.g. not a pinned span). ``cut``: the motion
+    is a stretch of a longer one, cut at a frame before (after) it where no foot is held."""
     chains = _chains(motion, roles)
     if chains is None:
         log.warning("the legs are not hip-knee-ankle chains; feet are left as they are")
@@ -147,13 +195,19 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         anchor = np.where(on, landed, np.where(dist_after <= dist_before,
                                                landed[np.clip(frames - dist_after, 0, T - 1)],
                                                np.clip(frames + dist_before, 0, T - 1)))
+        # the correction may change by at most a contact's own speed limit a frame: entering,
+        # leaving or losing a hold (a pinned span, a jump of the held point) never snaps the foot
+        wanted = w[:, None] * (pos[anchor, ankle] - pos[:, ankle])
+        shift = rate_limited(wanted, w <= 0, SPEED_OFF * scale / motion.fps, cut)
+        full = np.linalg.norm(pos[anchor, ankle] - pos[:, ankle], axis=1)
+        w = np.where(full > 1e-12, np.minimum(np.linalg.norm(shift, axis=1) / np.maximum(full, 1e-12), 1.0), w)
         # a frame whose foot is where it is held is left exactly as it is
         sel = np.flatnonzero(w > 0)
-        sel = sel[np.abs(w[sel, None] * (pos[anchor[sel], ankle] - pos[sel, ankle])).max(axis=1) >= 1e-9]
+        sel = sel[np.abs(shift[sel]).max(axis=1) >= 1e-9]
         if not len(sel):
             continue
         H, K, A = pos[sel, hip], pos[sel, knee], pos[sel, ankle]
-        target = A + w[sel, None] * (pos[anchor[sel], ankle] - A)
+        target = A + shift[sel]
         l1 = np.linalg.norm(K - H, axis=1)
         l2 = np.linalg.norm(A - K, axis=1)
         to = target - H
