@@ -94,3 +94,70 @@ def test_on_real_mocap_the_dance_skates_no_more_than_the_librarys_own_dances(sha
     report = p.quality_report()
     assert report["foot_skating"] <= report["foot_skating_library"]
     assert report["foot_skating"] <= report["foot_skating_sources"]
+
+
+def test_a_rate_limited_correction_ramps_at_the_step_and_is_zero_where_it_must_be():
+    from core.motion.feet import rate_limited
+    wanted = np.zeros((40, 3))
+    wanted[5:30, 0] = 10.0  # a hold of 10 from frame 5 to 29
+    wanted[18:30, 0] = 16.0  # whose held point jumps by 6 at frame 18
+    out = rate_limited(wanted, ~wanted.any(axis=1), step=2.0)[:, 0]
+    assert out[:5].tolist() == [0.0] * 5 and out[30:].tolist() == [0.0] * 10
+    assert out[5:11].tolist() == [2.0, 4.0, 6.0, 8.0, 10.0, 10.0]  # in at the step, capped by the zeros
+    assert np.abs(np.diff(out)).max() <= 2.0 + 1e-12  # never a larger step, at the jump or the ends
+    assert out[21] == pytest.approx(16.0) and out[29] == pytest.approx(2.0)
+
+
+def test_a_hold_that_a_pinned_span_ends_early_lets_the_foot_go_at_a_contacts_speed(demo_library):
+    """The body drifts 20 cm while the feet are planted; the second half may not be edited (a pin):
+    the ankle leaves its held point no faster than SPEED_OFF, not in one frame."""
+    from core.motion.feet import SPEED_OFF
+    rotations, translations = standing(demo_library, n=90)
+    translations[:, 0, 0] += np.linspace(0, 20.0, 90)
+    motion = Motion(demo_library.skeleton, 30.0, rotations, translations)
+    editable = np.arange(90) < 60
+    held = joint_positions(hold_planted_feet(motion, np.ones((90, 2), bool), demo_library.roles, editable))
+    ankle = demo_library.roles["left_foot"]
+    steps = np.linalg.norm(np.diff(held[:, ankle], axis=0), axis=1)
+    own = np.linalg.norm(np.diff(joint_positions(motion)[:, ankle], axis=0), axis=1).max()
+    assert steps.max() <= SPEED_OFF * motion.skeleton.scale() / 30.0 + own + 1e-9
+    assert np.allclose(held[60:, ankle], joint_positions(motion)[60:, ankle])  # the pinned half as it was
+    assert np.abs(held[:20, ankle] - held[0, ankle]).max() < 1e-6 * motion.skeleton.scale()  # held before
+
+
+@pytest.mark.parametrize("method", ["authoring", "similarity", "random", "features", "two-level"])
+def test_on_real_captures_the_clean_up_moves_no_foot_faster_than_a_contact_near_a_seam(shared_bvh_dir, tmp_path,
+                                                                                        method):
+    """Every method with two pins on the Perfume captures (each with a click track as its music):
+    near any seam, the clean-up adds at most a contact's speed limit to a heel's step from one
+    frame to the next (a hold that ended in one frame once made the heels jump 37-54 cm)."""
+    import soundfile as sf
+    from conftest import SR, click_track
+    from core.library import build_library
+    from core.methods import METHODS
+    from core.motion.feet import SPEED_OFF
+    from core.project import Project
+    from core.quality import near_seams
+    from core.stitch import TRANSITION, assemble
+    if METHODS[method].unavailable():
+        pytest.skip(METHODS[method].unavailable())
+    for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
+        (tmp_path / f.name).symlink_to(f)
+        sf.write(str(tmp_path / f"{f.stem}.wav"), click_track(bpm=128, seconds=33.0), SR)
+    song = tmp_path / "song" / "song.wav"
+    song.parent.mkdir()
+    sf.write(str(song), click_track(bpm=124, seconds=30.0), SR)
+    p = Project(song_path=str(song), method=method, method_parameters={"two-level": {"epochs": 2,
+                                                                                   "autoencoder_epochs": 4}})
+    lib = p.library = build_library(tmp_path)
+    p.pins = {3: lib.segments[5].id, 8: lib.segments[30].id}
+    plan = p.generate()
+    heels = [lib.roles["left_foot"], lib.roles["right_foot"]]
+    steps = {}
+    for feet in (True, False):
+        motion, seams = assemble(lib, plan, feet=feet)
+        pos = joint_positions(motion)[:, heels]
+        step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)  # [T - 1, 2]
+        steps[feet] = step[near_seams(len(step), seams, int(np.ceil(TRANSITION * motion.fps)))]
+    limit = SPEED_OFF * lib.skeleton.scale() / lib.fps
+    assert steps[True].max() <= steps[False].max() + limit * (1 + 1e-6)
