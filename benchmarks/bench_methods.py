@@ -61,10 +61,10 @@ def timed_generate(project: Project) -> tuple[float, float, object]:
     """Seconds of one generate, then the peak traced memory of another (tracemalloc slows Python-heavy
     code several times, so it never runs while the clock does)."""
     t = time.perf_counter()
-    plan = project.compute_plan()
+    plan = project.method_object().generate(project.request())
     seconds = time.perf_counter() - t
     tracemalloc.start()
-    project.compute_plan()
+    project.method_object().generate(project.request())
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return seconds, peak / 2 ** 20, plan

@@ -221,15 +221,17 @@ class Plan:
         return replace(self, placements=out)
 
     def with_every_seam_joined(self, transition: float) -> "Plan":
-        """The plan with a correction window wherever a seam has none on either side (the windows
-        it has are kept): as ``with_blends`` places them, joined by inertialisation."""
+        """The plan with a correction window of ``transition`` seconds wherever a seam's own windows
+        are shorter together (a cross-fade of a few milliseconds is a cut): placed as
+        ``with_blends`` places them, joined by inertialisation; longer windows are kept."""
         out = list(self.placements)
         for i in range(1, len(out)):
             a, b = out[i - 1], out[i]
-            if a.blend_out > 0 or b.blend_in > 0:
+            if a.blend_out + b.blend_in >= transition - TIME_TOLERANCE:
                 continue
             if b.pinned and not a.pinned:
                 out[i - 1] = replace(a, blend_out=min(transition, a.duration - a.blend_in))
+                out[i] = replace(b, blend_in=0.0, join="inertialise")
             else:
                 out[i] = replace(b, blend_in=min(transition, b.duration - b.blend_out), join="inertialise")
         return replace(self, placements=out)

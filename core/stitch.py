@@ -12,7 +12,9 @@ over its blend window (``Placement.blend_in`` of the later placement, or
 that makes it continue the other side at that side's velocity, and the velocity
 difference, decay to zero along a cubic Hermite curve (h00 x0 + h10 v0), for
 every joint rotation and the root position, so poses and their rates are
-continuous across the seam. A window before a seam is the same correction run
+continuous across the seam. On an unpinned side the window grows, up to the next
+seam, until the offset term turns no joint faster than JOIN_TURN_SPEED: a large
+pose difference is joined over a longer time rather than swung through in 0.3 s. A window before a seam is the same correction run
 backwards in time. Blending moves the legs, so inside the windows the root is
 then corrected to keep a planted foot where it stands (no sliding) and the
 lowest foot point at the height it had before blending (no floating or sinking).
@@ -43,6 +45,7 @@ from .motion.skeleton import Motion
 from .plan import Placement, Plan
 
 TRANSITION = 0.3
+JOIN_TURN_SPEED = 4.0  # rad/s: the fastest a join's correction turns a joint
 STANDING_FRAMES = 20_000  # library frames a library's standing foot heights are measured on
 JOINS = ("inertialise", "cut")
 
@@ -388,12 +391,17 @@ def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarr
     before = np.array([p.blend_out for p in placements[:-1]]) * keep
     forward = after > 0
     backward = ~forward & (before > 0)
-    dance = _join(dance, seams[forward], np.round(after[forward] * fps).astype(int), lib, contacts)
+    # a pinned side keeps its own motion outside its declared window: only a free side's grows
+    free_after = np.array([not p.pinned for p in placements[1:]], bool)
+    free_before = np.array([not p.pinned for p in placements[:-1]], bool)
+    dance = _join(dance, seams[forward], np.round(after[forward] * fps).astype(int), lib, contacts,
+                  grows=free_after[forward])
     if backward.any():
         # a window before the seam is the forward correction of the time-reversed dance
         reverse = lambda m: Motion(m.skeleton, m.fps, m.rotations[::-1].copy(), m.translations[::-1].copy())
         dance = reverse(_join(reverse(dance), n_frames - seams[backward],
-                              np.round(before[backward] * fps).astype(int), lib, contacts[::-1], reversed_time=True))
+                              np.round(before[backward] * fps).astype(int), lib, contacts[::-1], reversed_time=True,
+                              grows=free_before[backward]))
     return dance
 
 
@@ -410,18 +418,19 @@ def _seam_windows(seams: np.ndarray, h: np.ndarray, n_frames: int) -> tuple[np.n
 
 
 def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted: np.ndarray,
-          reversed_time: bool = False) -> Motion:
+          reversed_time: bool = False, grows: np.ndarray | None = None) -> Motion:
     """Inertialise the frames after each seam over h[s] frames (see the module docstring); a heel
     ``planted`` [T, 2] must not slide. The root shift that keeps it still carries on to the
     frames that follow in song time, also when ``dance`` runs backwards (``reversed_time``), so
     no seam moves the dance before it."""
     T, J = dance.n_frames, dance.skeleton.n_joints
+    grows = np.ones(len(seams), bool) if grows is None else np.asarray(grows, bool)
     keep = (seams >= 2) & (seams < T - 1) & (h >= 1)
-    seams, h = seams[keep], h[keep]
+    seams, h, grows = seams[keep], h[keep], grows[keep]
     if len(seams) == 0:
         return dance
     order = np.argsort(seams)
-    seams, h = seams[order], h[order]
+    seams, h, grows = seams[order], h[order], grows[order]
     q = lambda f: Rotation.from_quat(dance.rotations[f].reshape(-1, 4))
     # the offset that makes B start where A, continued at its last velocity, would be,
     # and the velocity difference; both decay to zero along a cubic Hermite curve
@@ -430,6 +439,11 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
     x0 = (q(seams).inv() * q(seams - 1) * Rotation.from_rotvec(va)).as_rotvec()
     v0 = va - vb
     gap = np.diff(np.append(seams, T))
+    # a large pose offset gets a longer window on a free side: the cubic's offset term turns a
+    # joint at most 1.5 |x0| / h a frame, kept under JOIN_TURN_SPEED (within the next seam's gap)
+    angle = np.linalg.norm(x0.reshape(len(seams), J, 3), axis=-1).max(axis=1)
+    longer = np.minimum(np.ceil(1.5 * angle * dance.fps / JOIN_TURN_SPEED), gap - 1).astype(int)
+    h = np.where(grows, np.maximum(h, longer), h)
     frames, seam_of, h00, h10 = _seam_windows(seams, h, T)
     ok = (frames - seams[seam_of]) < gap[seam_of]
     frames, seam_of, h00, h10 = frames[ok], seam_of[ok], h00[ok], h10[ok]

@@ -47,10 +47,10 @@ def two_level_plans(demo_song_path, demo_library):
     from core.project import Project
     project = Project(song_path=str(demo_song_path), method="two-level",
                       method_parameters={"two-level": {"epochs": EPOCHS, "autoencoder_epochs": AE_EPOCHS}})
-    free = project.compute_plan()
+    free = project.generation_job().run().plan
     ids = [s.id for s in project.library.segments]
     project.pins = {2: ids[10], 6: ids[33]}
-    pinned = project.compute_plan()
+    pinned = project.generation_job().run().plan
     return project, free, pinned
 
 
