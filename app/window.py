@@ -243,6 +243,8 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(message, 8000)
 
     def update_title(self) -> None:
+        if self.closed:  # an editor's last commit as the window closes
+            return
         name = Path(self.project.path).stem if self.project.path else Path(self.project.song_path).stem
         self.setWindowTitle(f"Choreo Studio - {name}{'' if self.undo.isClean() else ' *'}")
 

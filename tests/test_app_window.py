@@ -417,7 +417,8 @@ def test_before_the_song_is_analysed_the_inspector_shows_no_placeholder(qtbot, d
     assert not w.ready
     ins = w.inspector
     assert ins.meter.text().strip() == "" and not ins.meter.isEnabled()  # no made-up "2 beats per bar"
-    assert ins.beta.value() == pytest.approx(DEFAULT_BETA) and ins.rho.value() == pytest.approx(DEFAULT_RHO)
+    assert ins.parameter_editor("beta").value() == pytest.approx(DEFAULT_BETA)
+    assert ins.rho.value() == pytest.approx(DEFAULT_RHO)
     assert all(label.text() in ("", "-") for label in ins.fields.values())
     qtbot.waitUntil(lambda: w.ready, timeout=60000)
     assert ins.meter.value() == w.project.song.grid.beats_per_bar and ins.meter.isEnabled()
