@@ -95,9 +95,9 @@ class TrainingLog:
 
 @contextmanager
 def one_thread() -> Iterator[None]:
-    """PyTorch on one intra-op thread while the block runs. These models are small: splitting
-    each batch's operations over threads costs more in hand-offs than it gains, and with the
-    other core busy the threads wait on each other (benchmarks/bench_two_level.py times both)."""
+    """PyTorch on one intra-op thread while the block runs. These models are small: two threads
+    gain a third on an idle machine, but with the other core busy they wait on each other and
+    take twice as long (benchmarks/bench_two_level.py --threads times both)."""
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
