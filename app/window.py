@@ -521,8 +521,15 @@ class MainWindow(QMainWindow):
 
     def change_parameters(self, values: dict) -> None:
         held = {**self.project.parameters_of(), "rho": self.project.rho, "count": self.project.count}
-        if any(held.get(k) != v for k, v in values.items()):
+        if not any(held.get(k) != v for k, v in values.items()):
+            return
+        try:
             self.push(set_parameters(self.project, **values))
+        except ChoreoError as exc:  # a value the method refuses: said, and the editors show the document's
+            self.error(str(exc))
+            self.inspector.show_parameters(self.project.song.grid.beats_per_bar if self.project.song_analysed
+                                           else None, self.project.method, self.project.parameters_of(),
+                                           self.project.rho)
 
     def change_tags(self, tags: dict) -> None:
         if tags != self.project.tags:

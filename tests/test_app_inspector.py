@@ -102,3 +102,18 @@ def test_a_wheel_over_an_unfocused_box_scrolls_the_panel_and_edits_nothing(windo
     qtbot.waitUntil(beta.hasFocus, timeout=5000)
     wheel(beta, 1)
     assert beta.value() == pytest.approx(shown[0] + beta.singleStep())
+
+
+def test_a_value_the_method_refuses_is_said_and_the_editor_shows_the_documents_value(window, qtbot, monkeypatch):
+    """A parameter's own check may refuse what its box allows (here a check that refuses every
+    beta): the user is told, no step is pushed, and the box goes back to what the document holds."""
+    from core.methods.base import MethodError, Parameter
+    w = window
+    refuse = lambda self, value, method: (_ for _ in ()).throw(MethodError(f"method {method}: {self.name} refused"))
+    monkeypatch.setattr(Parameter, "check", refuse)
+    count = w.undo.count()
+    beta = w.inspector.parameter_editor("beta")
+    type_into(qtbot, beta, "0.9")
+    assert "beta refused" in w.last_error
+    assert w.undo.count() == count and w.project.parameters_of()["beta"] == pytest.approx(0.5)
+    assert beta.value() == pytest.approx(0.5)
