@@ -35,9 +35,10 @@ def main() -> None:
     wait(app, lambda: w.ready)
     w.select_bar(3)
     w.toggle_like(w.grid.cells[1].segment_id)
-    w.set_candidate(w.grid.cells[0].segment_id)
-    w.generate()
-    wait(app, lambda: not w.busy)
+    pinned = w.grid.cells[0].segment_id
+    w.set_candidate(pinned)
+    w.generate()  # after the idle work it stops, when that is still running
+    wait(app, lambda: not w.busy and w.project.bar_placement(3).segment == pinned)
     w.select_bar(3)
     w.seek(float(w.project.song.grid.bars[3, 0]) + 0.4)
     end = time.monotonic() + 1.0
