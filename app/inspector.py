@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import QEvent, QObject, Qt, Signal
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QHBoxLayout, QLabel,
-                               QLineEdit, QPushButton, QSpinBox, QVBoxLayout, QWidget)
+                               QLineEdit, QListWidget, QListWidgetItem, QPushButton, QSpinBox, QVBoxLayout, QWidget)
 
 from core.methods import DEFAULT_METHOD, METHODS, method_class
 from core.search import DEFAULT_RHO
@@ -131,6 +131,7 @@ class Inspector(QWidget):
     methodChanged = Signal(str)
     tagsChanged = Signal(dict)
     editingDone = Signal()  # Return in an editor: the window takes the keyboard back
+    momentChosen = Signal(float)  # a worst moment clicked: the time (s) to go to
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
@@ -197,12 +198,18 @@ class Inspector(QWidget):
         form.addRow("Search rho:", self.rho)
         self.quality = QLabel("")
         self.quality.setWordWrap(True)
+        self.moments = QListWidget()
+        self.moments.setObjectName("worst-moments")
+        self.moments.setToolTip("The moments where a joint moves fastest against its source frames; click to go there")
+        self.moments.setMaximumHeight(110)
+        self.moments.itemClicked.connect(lambda item: self.momentChosen.emit(item.data(Qt.UserRole)))
         lay = QVBoxLayout(self)
         lay.addLayout(form)
         lay.addWidget(self.parameters_title)
         lay.addWidget(self.parameters)
         lay.addWidget(QLabel("<b>Quality</b>"))
         lay.addWidget(self.quality)
+        lay.addWidget(self.moments)
         lay.addStretch(1)
         self.show_parameters(None, DEFAULT_METHOD, {p.name: p.default for p in METHODS[DEFAULT_METHOD].PARAMETERS},
                              DEFAULT_RHO)
@@ -252,5 +259,12 @@ class Inspector(QWidget):
         self.tags.setCurrentIndex(max(index, 0))
 
     def show_quality(self, metrics: dict) -> None:
+        """The report's figures, and its worst moments as a list the user can click to go to."""
         self.quality.setText("<br>".join(f"{k.replace('_', ' ')}: {v:.3f}" if isinstance(v, float)
-                                         else f"{k.replace('_', ' ')}: {v}" for k, v in metrics.items()))
+                                         else f"{k.replace('_', ' ')}: {v}" for k, v in metrics.items()
+                                         if k != "worst_moments"))
+        self.moments.clear()
+        for m in metrics.get("worst_moments", []):
+            item = QListWidgetItem(f"{m['time']:.2f} s  {m['joint']}  x{m['ratio']:.2f}")
+            item.setData(Qt.UserRole, float(m["time"]))
+            self.moments.addItem(item)

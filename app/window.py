@@ -220,6 +220,7 @@ class MainWindow(QMainWindow):
         self.inspector.methodChanged.connect(self.change_method)
         self.inspector.tagsChanged.connect(self.change_tags)
         self.inspector.editingDone.connect(self.timeline.setFocus)
+        self.inspector.momentChosen.connect(self.seek)
         self.inspector.earlier.clicked.connect(lambda: self.shift_downbeat(-1))
         self.inspector.later.clicked.connect(lambda: self.shift_downbeat(1))
         self.inspector.half.clicked.connect(lambda: self.scale_tempo(0.5))

@@ -1,4 +1,4 @@
-"""Every method's seams and feet, on the demo and on real captures; printed as JSON.
+"""Every method's seams, joint steps and feet, on the demo and on real captures; printed as JSON.
 
     python benchmarks/bench_seams.py [BVH_FOLDER]
 
@@ -7,8 +7,10 @@ captures of ``../shared/data/bvh/perfume``, linked into a temporary folder with 
 click track as each dance's music), every method dances a 124 bpm click-track song (the demo
 song for the demo library) with two pins. Per method, with the foot clean-up on and off: the
 seam step ratio (the largest joint step within a join window of a seam over the sources' own
-largest, ``core.quality.seam_step_ratio``; the target is 1.1 at most), the seam jump ratio,
-and the foot skating against the sources as placed and the library's own dances.
+largest, ``core.quality.seam_step_ratio``; target at most 1.1), the whole dance's largest step
+ratio (each joint's largest step between seams over its own largest in the source frames as
+placed; target at most 1.1) and its key joints' 99th-percentile acceleration ratio (target at
+most 1.2), the worst moment, and the foot skating (target: at most the library's own dances').
 """
 from __future__ import annotations
 
@@ -26,10 +28,9 @@ os.environ.setdefault("CHOREO_CACHE", tempfile.mkdtemp(prefix="bench-seams-"))
 
 from core.library import build_library, load_library  # noqa: E402
 from core.methods import METHODS  # noqa: E402
-from core.motion.kinematics import joint_positions  # noqa: E402
 from core.project import Project  # noqa: E402
-from core.quality import foot_skating, seam_step_ratio  # noqa: E402
-from core.stitch import TRANSITION, assemble  # noqa: E402
+from core.quality import dance_report  # noqa: E402
+from core.stitch import assemble  # noqa: E402
 from resources.demo import demo_library_path, demo_song  # noqa: E402
 
 SR = 22050
@@ -68,17 +69,18 @@ def figures(lib, song: str) -> dict:
         except Exception as exc:  # a refusal (e.g. no music for similarity) is a figure too
             out[name] = {"error": str(exc)}
             continue
-        report = p.quality_report()
-        row = {"foot_skating_sources": round(report["foot_skating_sources"], 4),
-               "foot_skating_library": round(report["foot_skating_library"], 4)}
+        row = {}
         for feet in (True, False):
             motion, seams = assemble(lib, plan, feet=feet)
-            key = "clean-up on" if feet else "clean-up off"
-            row[key] = {"seam_step_ratio": round(seam_step_ratio(joint_positions(motion), seams,
-                                                                 report["source_largest_step"],
-                                                                 int(np.ceil(TRANSITION * motion.fps))), 3),
-                        "foot_skating": round(foot_skating(motion, lib.roles), 4)}
-        row["seam_jump_ratio"] = round(report["seam_jump_ratio"], 3)
+            report = dance_report(lib, plan, motion, seams, p.song.grid.beats, p.song.features.duration)
+            worst = report["worst_moments"][0] if report["worst_moments"] else {}
+            row["clean-up on" if feet else "clean-up off"] = {
+                "seam_step_ratio": round(report["seam_step_ratio"], 3),
+                "largest_step_ratio": round(report["largest_step_ratio"], 3),
+                "acceleration_p99_ratio": round(report["acceleration_p99_ratio"], 3),
+                "worst": f"{worst.get('time', 0):.2f} s {worst.get('joint', '')}",
+                "foot_skating": round(report["foot_skating"], 4)}
+        row["foot_skating_library"] = round(report["foot_skating_library"], 4)
         out[name] = row
     return out
 

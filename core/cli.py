@@ -252,34 +252,69 @@ def cmd_methods(args) -> None:
 
 
 def _metrics_text(metrics: dict) -> str:
-    return "\n".join(f"  {k.replace('_', ' ')}: {v:.4f}" if isinstance(v, float) else f"  {k.replace('_', ' ')}: {v}"
-                     for k, v in metrics.items())
+    lines = []
+    for k, v in metrics.items():
+        if k == "worst_moments":
+            lines.append("  worst moments (time, joint, step over its sources' largest):")
+            lines += [f"    {m['time']:8.3f} s  {m['joint']}  {m['ratio']:.3f}" for m in v]
+        else:
+            lines.append(f"  {k.replace('_', ' ')}: {v:.4f}" if isinstance(v, float) else f"  {k.replace('_', ' ')}: {v}")
+    return "\n".join(lines)
+
+
+def _evaluated_plan(args, motion) -> tuple[object, object, np.ndarray]:
+    """The plan of ``--plan``, its library (``--library`` or the plan's own) and the dance's
+    seams (frames), or (None, None, seams) for a plan JSON of bar starts alone."""
+    from .plan import Plan
+    try:
+        data = json.loads(Path(args.plan).read_text())
+    except (OSError, ValueError) as exc:
+        raise ChoreoError(f"{args.plan}: not a plan JSON ({exc})") from None
+    plan = None
+    if isinstance(data, dict) and "placements" not in data and isinstance(data.get("bars"), list):
+        starts = [b.get("start") if isinstance(b, dict) else None for b in data["bars"]]
+    else:
+        plan = Plan.from_json(data, str(args.plan))
+        starts = [p.start for p in plan.placements]
+    if not all(isinstance(t, (int, float)) for t in starts):
+        raise ChoreoError(f"{args.plan}: every bar needs a numeric 'start'")
+    seams = np.ceil(np.array(starts[1:], float) * motion.fps - 1e-9).astype(int)
+    source = args.library or (data.get("library") if plan is not None else None)
+    if plan is None or not source:
+        if args.library:
+            raise ChoreoError(f"{args.plan}: has no placements to compare with the library's dances")
+        return None, None, seams
+    if not args.library and not Path(str(source)).exists():
+        raise ChoreoError(f"{args.plan}: its library '{source}' is not there; give one with --library")
+    lib = _load_lib(str(source))
+    if list(lib.skeleton.names) != list(motion.skeleton.names):
+        theirs = set(lib.skeleton.names)
+        odd = next((n for n in motion.skeleton.names if n not in theirs), motion.skeleton.names[0])
+        raise ChoreoError(f"{args.dance}: its skeleton is not the library's ({source}; joint '{odd}'); "
+                          "evaluate a dance generated from that library")
+    for i, p in enumerate(plan.placements):
+        try:
+            lib.dance_index(p.dance, p.mirrored)
+        except ChoreoError as exc:
+            raise ChoreoError(f"{args.plan}: placement {i}: {exc} ({source})") from None
+    return plan, lib, seams
 
 
 def cmd_evaluate(args) -> None:
     from .motion.bvh import read_bvh
     from .motion.kinematics import drop_static_root
     from .motion.roles import find_roles
-    from .quality import evaluate
+    from .quality import dance_report, evaluate
     motion = drop_static_root(read_bvh(args.dance))
-    roles = find_roles(motion.skeleton)
     from .music.analysis import analyze_song
     song = analyze_song(args.audio, beats_per_bar=args.beats_per_bar)
-    seams = None
-    if args.plan:
-        from .plan import Plan
-        try:
-            data = json.loads(Path(args.plan).read_text())
-        except (OSError, ValueError) as exc:
-            raise ChoreoError(f"{args.plan}: not a plan JSON ({exc})") from None
-        if isinstance(data, dict) and "placements" not in data and isinstance(data.get("bars"), list):
-            starts = [b.get("start") if isinstance(b, dict) else None for b in data["bars"]]
-        else:
-            starts = [p.start for p in Plan.from_json(data, str(args.plan)).placements]
-        if not all(isinstance(t, (int, float)) for t in starts):
-            raise ChoreoError(f"{args.plan}: every bar needs a numeric 'start'")
-        seams = np.ceil(np.array(starts[1:], float) * motion.fps - 1e-9).astype(int)
-    metrics = evaluate(motion, roles, song.grid.beats, seams)
+    plan, lib, seams = _evaluated_plan(args, motion) if args.plan else (None, None, None)
+    if args.library and not args.plan:
+        raise ChoreoError("--library needs --plan: the plan says which source frames the dance plays")
+    if plan is not None:
+        metrics = dance_report(lib, plan, motion, seams, song.grid.beats)
+    else:
+        metrics = evaluate(motion, find_roles(motion.skeleton), song.grid.beats, seams)
     _emit(args, metrics, f"{args.dance} against {args.audio}:\n" + _metrics_text(metrics))
 
 
@@ -422,7 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--beats-per-bar", type=ranged(int, *checks.BEATS_PER_BAR),
                    help="the meter (default: detected, 3 or 4)")
     tracker_arg(e)
-    e.add_argument("--plan", help="the plan JSON of the dance, to measure its seams")
+    e.add_argument("--plan", help="the plan JSON of the dance (choreo generate --plan-json), to measure its seams "
+                                  "and compare it with the source frames it plays")
+    e.add_argument("--library", help="the library the plan plays (default: the one the plan names)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(fn=cmd_evaluate)
 

@@ -152,6 +152,7 @@ class Library:
     skipped: list[tuple[str, str]] = field(default_factory=list)  # (file, why) left out of the import
     foot_skating: float | None = None  # ``core.quality.library_foot_skating``, measured once
     standing: np.ndarray | None = None  # [2, 2] ``core.stitch.library_standing``, measured once
+    knees: np.ndarray | None = None  # ``core.stitch.library_knees``, measured once (not kept in the file)
 
     def __post_init__(self) -> None:
         self._by_id = {s.id: i for i, s in enumerate(self.segments)}

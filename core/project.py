@@ -268,16 +268,9 @@ class Project:
         return self._quality_of(dance.motion, dance.seams, dance.plan)
 
     def _quality_of(self, motion: Motion, seams: np.ndarray, plan: Plan | None = None) -> dict:
-        from .motion.kinematics import joint_positions
-        from .quality import evaluate, seam_step_ratio, source_baselines
-        from .stitch import TRANSITION
-        report = evaluate(motion, self.library.roles, self.song.grid.beats, seams)
-        baselines = source_baselines(self.library, plan or self.plan, self.song.features.duration)
-        report["seam_step_ratio"] = seam_step_ratio(joint_positions(motion), seams,
-                                                    baselines["source_largest_step"],
-                                                    int(np.ceil(TRANSITION * motion.fps)))
-        report.update(baselines)
-        return report
+        from .quality import dance_report
+        return dance_report(self.library, plan or self.plan, motion, seams, self.song.grid.beats,
+                            self.song.features.duration)
 
     def bar_placement(self, bar: int) -> Placement | None:
         """The placement that dances the middle of ``bar``."""

@@ -11,6 +11,11 @@
   segment seams, divided by the same inside segments (1 means seamless); and the seam
   step ratio: the largest joint displacement from a frame to the next within a join
   window of a seam, over the largest of the source frames as the plan plays them;
+- whole-dance motion: the largest displacement of each joint from a frame to the next
+  over frame pairs that do not straddle a seam, over the same joint's largest in the
+  source frames as the plan plays them (``step_ratios``; the worst joint's ratio is the
+  report's), and the 99th percentile of the key joints' acceleration over the sources'
+  (``acceleration_ratio``); the worst moments say where (``worst_moments``);
 - foot skating: mean horizontal speed of a foot while it is in ground contact
   (lower than 3 % of the skeleton's scale above the floor), in scales per second;
 - diversity: mean pairwise distance of motion feature vectors across dances.
@@ -26,6 +31,9 @@ from .motion.skeleton import Motion
 TOLERANCE = 0.1
 SIGMA = 0.1
 CONTACT_HEIGHT = 0.03
+KEY_ROLES = ("pelvis", "head", "left_hand", "right_hand", "left_foot", "right_foot", "left_toe", "right_toe")
+WORST_MOMENTS = 5
+MOMENT_GAP = 0.5  # s between two worst moments
 
 
 def _nearest(times: np.ndarray, beats: np.ndarray) -> np.ndarray:
@@ -112,6 +120,77 @@ def seam_step_ratio(positions: np.ndarray, seams: np.ndarray, sources: float, fr
     return float(steps[near].max() / max(sources, 1e-12)) if near.any() else 0.0
 
 
+def straddling(n_pairs: int, seams: np.ndarray, order: int = 1) -> np.ndarray:
+    """[n_pairs] bool: the frame differences of ``order`` (1: pairs t, t + 1; 2: triples) that
+    reach across a seam (a seam at frame s: frame s - 1 and frame s belong to two placements)."""
+    out = np.zeros(n_pairs, bool)
+    seams = np.asarray(seams, int)
+    for k in range(order):
+        t = seams - 1 - k
+        out[t[(t >= 0) & (t < n_pairs)]] = True
+    return out
+
+
+def step_ratios(positions: np.ndarray, sources: np.ndarray, seams: np.ndarray) -> np.ndarray:
+    """[T - 1, J] each joint's displacement from a frame to the next of a dance's positions
+    [T, J, 3], over that joint's largest over the source frames as the plan plays them
+    (``sources`` [T, J, 3], cut together at ``seams``); 0 at the pairs that straddle a seam
+    (the seam step ratio measures those). Above 1 a joint moves faster than it ever does in
+    the sources: a snap."""
+    steps = np.linalg.norm(np.diff(positions, axis=0), axis=-1)
+    own = np.linalg.norm(np.diff(sources, axis=0), axis=-1)
+    own[straddling(len(own), seams)] = 0.0
+    ratios = steps / np.maximum(own.max(axis=0), 1e-12)
+    ratios[straddling(len(steps), seams)] = 0.0
+    return ratios
+
+
+def key_accelerations(positions: np.ndarray, key: list[int], fps: float) -> np.ndarray:
+    """[T - 2, K] acceleration magnitudes (units/s^2) of the ``key`` joints of positions [T, J, 3]."""
+    return np.linalg.norm(np.diff(positions[:, key], 2, axis=0), axis=-1) * fps ** 2
+
+
+def acceleration_ratio(positions: np.ndarray, sources: np.ndarray, seams: np.ndarray, key: list[int],
+                       fps: float) -> float:
+    """The 99th percentile of the ``key`` joints' accelerations over the whole dance (positions
+    [T, J, 3]) over the same of the sources as the plan plays them (``sources`` [T, J, 3]),
+    whose triples across a seam are left out (a cut, not a motion)."""
+    dance = key_accelerations(positions, key, fps)
+    own = key_accelerations(sources, key, fps)
+    own = own[~straddling(len(own), seams, order=2)]
+    return float(np.percentile(dance, 99) / max(np.percentile(own, 99), 1e-12))
+
+
+def worst_moments(ratios: np.ndarray, fps: float, names: list[str], n: int = WORST_MOMENTS,
+                  gap: float = MOMENT_GAP) -> list[dict]:
+    """The ``n`` largest of ``step_ratios`` [T - 1, J] at least ``gap`` seconds apart, largest
+    first: dicts of time (s, the pair's second frame), joint (name) and ratio."""
+    per_pair = ratios.max(axis=1)
+    order = np.argsort(-per_pair, kind="stable")
+    taken: list[int] = []
+    for t in order:
+        if len(taken) == n or per_pair[t] <= 0:
+            break
+        if all(abs(int(t) - u) >= gap * fps for u in taken):
+            taken.append(int(t))
+    return [{"time": (t + 1) / fps, "joint": names[int(np.argmax(ratios[t]))], "ratio": float(per_pair[t])}
+            for t in taken]
+
+
+def motion_quality(motion: Motion, sources: Motion, seams: np.ndarray, roles: dict[str, int]) -> dict:
+    """The whole-dance figures of ``motion`` against ``sources`` (the same placements cut
+    together, at the same frame rate): the worst joint's ``step_ratios``, the
+    ``acceleration_ratio`` of the key joints and the ``worst_moments``."""
+    pos, own = joint_positions(motion), joint_positions(sources)
+    T = min(len(pos), len(own))
+    pos, own = pos[:T], own[:T]
+    ratios = step_ratios(pos, own, seams)
+    key = sorted({roles[r] for r in KEY_ROLES if r in roles})
+    return {"largest_step_ratio": float(ratios.max()) if ratios.size else 0.0,
+            "acceleration_p99_ratio": acceleration_ratio(pos, own, seams, key, motion.fps),
+            "worst_moments": worst_moments(ratios, motion.fps, list(motion.skeleton.names))}
+
+
 def diversity(features: np.ndarray) -> float:
     """Mean pairwise Euclidean distance of feature vectors [N, D]."""
     n = len(features)
@@ -143,11 +222,33 @@ def library_foot_skating(lib) -> float:
     return lib.foot_skating
 
 
-def source_baselines(lib, plan, duration: float) -> dict[str, float]:
-    """What a dance compares with: the plan's source spans played as they are (cut together, no
-    joins, no foot clean-up, at the plan's speeds): their foot skating and their largest joint
-    step (``source_steps``); and the library's own dances' foot skating."""
+def played_sources(lib, plan, fps: float | None = None, duration: float | None = None) -> tuple[Motion, np.ndarray]:
+    """The plan's source spans played as they are (cut together, no joins, no foot clean-up, at
+    the plan's speeds) and their seams: what a dance of that plan compares with."""
     from .stitch import assemble
-    sources, seams = assemble(lib, plan, duration=duration, join="cut", feet=False)
+    return assemble(lib, plan, fps=fps, duration=duration, join="cut", feet=False)
+
+
+def source_baselines(lib, sources: Motion, seams: np.ndarray) -> dict[str, float]:
+    """The foot skating and largest joint step (``source_steps``) of ``played_sources``, and the
+    library's own dances' foot skating."""
     return {"foot_skating_sources": foot_skating(sources, lib.roles), "foot_skating_library": library_foot_skating(lib),
             "source_largest_step": source_steps(joint_positions(sources), seams)}
+
+
+def dance_report(lib, plan, motion: Motion, seams: np.ndarray, music_beats: np.ndarray,
+                 duration: float | None = None) -> dict:
+    """Every figure of a dance of ``plan`` on ``lib``: ``evaluate``'s, the seam step ratio, the
+    whole-dance ``motion_quality`` and the ``source_baselines``; the ``worst_moments`` last."""
+    from .stitch import TRANSITION
+    sources, source_seams = played_sources(lib, plan, motion.fps, duration or motion.duration)
+    report = evaluate(motion, lib.roles, music_beats, seams)
+    baselines = source_baselines(lib, sources, source_seams)
+    report["seam_step_ratio"] = seam_step_ratio(joint_positions(motion), seams, baselines["source_largest_step"],
+                                                int(np.ceil(TRANSITION * motion.fps)))
+    whole = motion_quality(motion, sources, seams, lib.roles)
+    moments = whole.pop("worst_moments")
+    report.update(whole)
+    report.update(baselines)
+    report["worst_moments"] = moments
+    return report

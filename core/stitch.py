@@ -38,9 +38,10 @@ from scipy.spatial.transform import Rotation
 
 from .errors import ChoreoError
 from .library import Library
-from .motion.feet import BLEND, contact_evidence, hold_planted_feet, hold_weights, hysteresis, standing_heights
+from .motion.feet import (SPEED_ON, contact_evidence, fade_frames, hold_planted_feet, hold_weights, hysteresis, knee_directions,
+                          standing_heights)
 from .motion.features import headings, yaw_matrices
-from .motion.kinematics import joint_positions, resample
+from .motion.kinematics import forward_kinematics, joint_positions, resample
 from .motion.skeleton import Motion
 from .plan import Placement, Plan
 
@@ -76,6 +77,48 @@ def assemble(lib: Library, placements: Plan | Sequence[Placement], fps: float | 
 
 
 @dataclass(frozen=True)
+class PlacedFeet:
+    """The pieces as placed, before the joins corrected them (one rigid turn and shift of their
+    sources each), over T frames: the ankles' world positions [T, 2, 3] and orientations
+    [T, 2, 4], and the root's rotation [T, 4] and position [T, 3], by which a stitch that reuses
+    another places them (a join's root correction may leave the joined dance shifted from its
+    pieces)."""
+
+    ankles: np.ndarray
+    orientations: np.ndarray
+    root_rotations: np.ndarray
+    root_positions: np.ndarray
+
+    def frames(self, a: int, b: int) -> "PlacedFeet":
+        return PlacedFeet(self.ankles[a:b], self.orientations[a:b], self.root_rotations[a:b], self.root_positions[a:b])
+
+    def root(self, skeleton) -> Motion:
+        """The root alone, as a one-joint motion (what ``_rigid_between`` reads)."""
+        return Motion(skeleton, 1.0, self.root_rotations[:, None], self.root_positions[:, None])
+
+    def turned(self, turn: float, shift: np.ndarray) -> "PlacedFeet":
+        """Turned by ``turn`` about the vertical, then shifted."""
+        n = len(self.orientations)
+        orientations = (_yaw_quats(np.full(2 * n, turn)) * Rotation.from_quat(self.orientations.reshape(-1, 4))).as_quat()
+        root = _turned(self.root_rotations, self.root_positions, turn, shift)
+        return PlacedFeet(_turned_points(self.ankles, turn, shift), orientations.reshape(n, 2, 4), *root)
+
+
+def _spliced_feet(previous: PlacedFeet, sub: PlacedFeet, a: int, b: int, f0: int, skeleton) -> PlacedFeet:
+    """``previous`` with its frames a..b-1 those of ``sub`` (stitched again from song frame
+    ``f0``), each part moved by its own pieces' roots, so that every piece lies where a whole
+    stitch places it relative to its neighbours."""
+    turn, shift = _rigid_between(sub.root(skeleton), a - f0, previous.root(skeleton), a) if a > 0 else (0.0, np.zeros(3))
+    middle = sub.turned(turn, shift)
+    later = previous.frames(b, len(previous.ankles))
+    if len(later.ankles):
+        later = later.turned(*_rigid_between(previous.root(skeleton), b, middle.root(skeleton), b - f0))
+    parts = (previous.frames(0, a), middle.frames(a - f0, b - f0), later)
+    return PlacedFeet(*(np.concatenate([getattr(x, k) for x in parts])
+                        for k in ("ankles", "orientations", "root_rotations", "root_positions")))
+
+
+@dataclass(frozen=True)
 class Stitched:
     """A stitched dance, with what a stitch of placements that differ in a few reuses.
 
@@ -84,6 +127,7 @@ class Stitched:
     joined : the dance before the foot clean-up
     evidence : [2, T, 2] bool, where a contact of each foot may start and where one may last
         (``core.motion.feet.contact_evidence``, on the pieces as placed)
+    placed_feet : the ankles of the pieces as placed (``PlacedFeet``): what a held foot follows
     library, placements, settings : what was stitched and how (fps, frames, join, feet)
     recomputed : frames this stitch computed (all of them unless it reused an earlier one)
     """
@@ -93,6 +137,7 @@ class Stitched:
     positions: np.ndarray
     joined: Motion
     evidence: np.ndarray
+    placed_feet: PlacedFeet
     library: Library = field(repr=False)
     placements: tuple[Placement, ...]
     settings: tuple
@@ -131,9 +176,9 @@ def stitch(lib: Library, placements: Plan | Sequence[Placement], fps: float | No
             done = _restitch(lib, placements, previous, margin)
             if done is not None:
                 return done
-    joined, seams, start, stay = _joined(lib, placements, fps, 0, n_frames, join)
-    motion = _held(lib, placements, joined, hysteresis(start, stay), 0) if feet else joined
-    return Stitched(motion, seams, joint_positions(motion), joined, np.stack([start, stay]), lib, placements,
+    joined, seams, start, stay, placed = _joined(lib, placements, fps, 0, n_frames, join)
+    motion = _held(lib, placements, joined, hysteresis(start, stay), 0, placed) if feet else joined
+    return Stitched(motion, seams, joint_positions(motion), joined, np.stack([start, stay]), placed, lib, placements,
                     settings, n_frames)
 
 
@@ -144,11 +189,11 @@ def _frame_spans(placements: Sequence[Placement], fps: float) -> tuple[np.ndarra
 
 
 def _joined(lib: Library, placements: Sequence[Placement], fps: float, frame0: int, n_frames: int,
-            join: str) -> tuple[Motion, np.ndarray, np.ndarray, np.ndarray]:
+            join: str) -> tuple[Motion, np.ndarray, np.ndarray, np.ndarray, PlacedFeet]:
     """The placements placed and joined over song frames frame0 .. frame0 + n_frames - 1 (the
     first one's heading and ground position those of its source): the dance before the foot
-    clean-up, its seams (song frames) and the contact evidence [n_frames, 2] of the pieces as
-    placed."""
+    clean-up, its seams (song frames), the contact evidence [n_frames, 2] of the pieces as
+    placed and their ankles (``Stitched.placed_feet``)."""
     first, last = _frame_spans(placements, fps)
     first, last = first - frame0, last - frame0
     J = lib.skeleton.n_joints
@@ -179,19 +224,27 @@ def _joined(lib: Library, placements: Sequence[Placement], fps: float, frame0: i
     translations[last[-1]:] = translations[last[-1] - 1]
     seams = first[1:]
     dance = Motion(lib.skeleton, fps, rotations, translations)
-    start, stay = contact_evidence(joint_positions(dance), lib.roles, fps, lib.skeleton.scale(), library_standing(lib))
+    glob_q, placed_pos = forward_kinematics(dance)
+    ankles = [lib.roles["left_foot"], lib.roles["right_foot"]]
+    placed = PlacedFeet(placed_pos[:, ankles], glob_q[:, ankles], dance.rotations[:, 0].copy(),
+                        dance.translations[:, 0].copy())
+    start, stay = contact_evidence(placed_pos, lib.roles, fps, lib.skeleton.scale(), library_standing(lib))
     if join != "cut":
         slerp = np.array([p.join != "inertialise" for p in placements[1:]], bool)
         _cross_fade(dance, lib, placements, first, last, transforms, np.flatnonzero(slerp) + 1, frame0, fps)
-        dance = _inertialise(dance, placements, seams, fps, lib, hysteresis(start, stay), skip=slerp)
-    return dance, seams + frame0, start, stay
+        # a join's root keeps a foot still only where it stands still, not where it glides
+        speed = np.linalg.norm(np.gradient(placed.ankles[..., [0, 2]], axis=0), axis=-1) * fps / lib.skeleton.scale()
+        dance = _inertialise(dance, placements, seams, fps, lib, hysteresis(start, stay) & (speed < SPEED_ON),
+                             skip=slerp)
+    return dance, seams + frame0, start, stay, placed
 
 
 def _held(lib: Library, placements: Sequence[Placement], dance: Motion, contacts: np.ndarray, frame0: int,
-          cut: tuple[bool, bool] = (False, False)) -> Motion:
-    """``dance`` (song frames frame0 on) with its planted feet held (``core.motion.feet``); a
-    pinned span keeps its own joint rotations, except in the join windows at its edges. ``cut``:
-    ``dance`` is a stretch of the whole one, cut before (after) it where no foot is held."""
+          placed: PlacedFeet, cut: tuple[bool, bool] = (False, False)) -> Motion:
+    """``dance`` (song frames frame0 on) with its planted feet held (``core.motion.feet``),
+    following ``placed`` (``Stitched.placed_feet`` of these frames); a pinned span keeps its own
+    joint rotations, except in the join windows at its edges. ``cut``: ``dance`` is a stretch of
+    the whole one, cut before (after) it where no foot is held."""
     fps, n = dance.fps, dance.n_frames
     editable = np.ones(n, bool)
     for p in placements:
@@ -199,7 +252,9 @@ def _held(lib: Library, placements: Sequence[Placement], dance: Motion, contacts
             lo = int(np.ceil((p.start + p.blend_in) * fps - 1e-9)) - frame0
             hi = int(np.ceil((p.end - p.blend_out) * fps - 1e-9)) - frame0
             editable[max(lo, 0):max(hi, 0)] = False
-    return hold_planted_feet(dance, contacts, lib.roles, editable, cut)
+    seams = _frame_spans(placements, fps)[0][1:] - frame0
+    return hold_planted_feet(dance, contacts, lib.roles, editable, cut, (placed.ankles, placed.orientations), seams,
+                             library_knees(lib))
 
 
 def _same_motion(a: Placement, b: Placement) -> bool:
@@ -225,7 +280,7 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
         return None  # nothing to reuse
     f0 = 0 if lo == 0 else int(first[lo])
     f1 = n_frames if hi == P - 1 else int(last[hi])
-    sub, _, start, stay = _joined(lib, placements[lo:hi + 1], fps, f0, f1 - f0, join)
+    sub, _, start, stay, sub_feet = _joined(lib, placements[lo:hi + 1], fps, f0, f1 - f0, join)
     decided = (start | ~stay).all(axis=1)
 
     def splice_frame(q: int, from_end: bool) -> int | None:
@@ -255,14 +310,16 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
     joined = Motion(lib.skeleton, fps, rot, trans)
     evidence = previous.evidence.copy()
     evidence[:, a:b] = np.stack([start, stay])[:, a - f0:b - f0]
+    placed = _spliced_feet(previous.placed_feet, sub_feet, a, b, f0, lib.skeleton)
     motion, r0, r1 = joined, a, b
     if feet:
         # per foot, the frames to clean up again: the spliced ones and every stretch held, before
         # or now, that reaches them; the other frames keep their previous legs
         contacts = hysteresis(*evidence)
-        held = (hold_weights(contacts) > 0) | (hold_weights(hysteresis(*previous.evidence)) > 0)
+        held = (hold_weights(contacts, fps) > 0) | (hold_weights(hysteresis(*previous.evidence), fps) > 0)
         reach = np.zeros(n_frames, bool)
-        reach[max(0, a - BLEND - 1):b + BLEND + 1] = True
+        fade = fade_frames(fps)
+        reach[max(0, a - fade - 1):b + fade + 1] = True
         spans = []
         for side in range(2):
             s0, s1 = a, b
@@ -273,7 +330,7 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
             spans.append((s0, s1))
         r0, r1 = min(s0 for s0, _ in spans), max(s1 for _, s1 in spans)
         done = _held(lib, placements, Motion(lib.skeleton, fps, rot[r0:r1], trans[r0:r1]), contacts[r0:r1], r0,
-                     (r0 > 0, r1 < n_frames))
+                     placed.frames(r0, r1), (r0 > 0, r1 < n_frames))
         final = rot.copy()
         for side, (s0, s1) in zip(("left", "right"), spans):
             leg = [lib.roles[f"{side}_{j}"] for j in ("hip", "knee", "foot")]
@@ -284,7 +341,7 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
     if b < n_frames:
         positions[b:] = _turned_points(positions[b:], *later)
     positions[r0:r1] = joint_positions(Motion(lib.skeleton, fps, motion.rotations[r0:r1], trans[r0:r1]))
-    return Stitched(motion, _frame_spans(placements, fps)[0][1:], positions, joined, evidence, lib, placements,
+    return Stitched(motion, _frame_spans(placements, fps)[0][1:], positions, joined, evidence, placed, lib, placements,
                     previous.settings, (f1 - f0) + (r1 - r0))
 
 
@@ -307,21 +364,34 @@ def _turned_points(points: np.ndarray, turn: float, shift: np.ndarray) -> np.nda
     return points @ yaw_matrices(np.array([turn]))[0].T + shift
 
 
+def _library_sample(lib: Library) -> Motion:
+    """Up to STANDING_FRAMES frames spread evenly over the library's dances, as one motion."""
+    motions = [d.motion for d in lib.dances]
+    step = max(1, int(np.ceil(sum(m.n_frames for m in motions) / STANDING_FRAMES)))
+    motions = [m.frames(0, m.n_frames, step) for m in motions]  # a stored dance makes only these frames
+    rot = np.concatenate([np.asarray(m.rotations) for m in motions])
+    trans = np.concatenate([np.asarray(m.translations) for m in motions])
+    return Motion(lib.skeleton, lib.fps, rot, trans)
+
+
 def library_standing(lib: Library) -> np.ndarray:
     """[2, 2] standing heights of heel and toe of each foot over the library's dances
-    (``core.motion.feet.standing_heights`` of up to STANDING_FRAMES frames spread over them),
-    made once per library (at its import, kept in its file): every stretch of every dance then
-    finds its contacts alike, whatever else is in the plan."""
-    standing = lib.standing  # a library file keeps what its import measured
-    if standing is None:
-        motions = [d.motion for d in lib.dances]
-        step = max(1, int(np.ceil(sum(m.n_frames for m in motions) / STANDING_FRAMES)))
-        motions = [m.frames(0, m.n_frames, step) for m in motions]  # a stored dance makes only these frames
-        rot = np.concatenate([np.asarray(m.rotations) for m in motions])
-        trans = np.concatenate([np.asarray(m.translations) for m in motions])
-        standing = standing_heights(joint_positions(Motion(lib.skeleton, lib.fps, rot, trans)), lib.roles)
-        lib.standing = standing
-    return standing
+    (``core.motion.feet.standing_heights`` of ``_library_sample``), made once per library (at
+    its import, kept in its file): every stretch of every dance then finds its contacts alike,
+    whatever else is in the plan."""
+    if lib.standing is None:  # a library file keeps what its import measured
+        lib.standing = standing_heights(joint_positions(_library_sample(lib)), lib.roles)
+    return lib.standing
+
+
+def library_knees(lib: Library) -> np.ndarray | None:
+    """[2, 3] the way each knee bends in its thigh's frame (``core.motion.feet.knee_directions``
+    of ``_library_sample``), made once per library: every stretch of a dance then bends its held
+    legs alike."""
+    if lib.knees is None:
+        found = knee_directions(_library_sample(lib), lib.roles)
+        lib.knees = np.zeros((0, 3)) if found is None else found
+    return lib.knees if len(lib.knees) else None
 
 
 def _piece_headings(lib: Library, pieces: list[Motion]) -> tuple[np.ndarray, np.ndarray]:

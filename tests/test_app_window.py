@@ -594,6 +594,23 @@ def test_the_quality_panel_shows_the_report_of_the_dance_on_screen(window, qtbot
     assert window.positions is window.project.stitched().positions
 
 
+def test_a_worst_moment_clicked_in_the_quality_panel_takes_the_playhead_there(window, qtbot):
+    """The report's worst moments (time, joint, ratio) are listed under the figures; a click on
+    one moves the playhead to its time."""
+    qtbot.keyClick(window, Qt.Key_G)
+    qtbot.waitUntil(lambda: not window.busy, timeout=30000)
+    moments = window.project.quality_report()["worst_moments"]
+    listed = window.inspector.moments
+    shown = f"{moments[-1]['time']:.2f} s  {moments[-1]['joint']}"
+    qtbot.waitUntil(lambda: listed.count() == len(moments) > 0
+                    and listed.item(listed.count() - 1).text().startswith(shown), timeout=30000)
+    assert "largest step ratio" in window.inspector.quality.text()
+    last = listed.item(listed.count() - 1)
+    listed.scrollToItem(last)
+    qtbot.mouseClick(listed.viewport(), Qt.LeftButton, pos=listed.visualItemRect(last).center())
+    assert window.player.position() == pytest.approx(moments[-1]["time"], abs=0.05)
+
+
 def test_a_document_opened_readies_its_method_for_the_first_pin_change(demo_library, qtbot, monkeypatch):
     """The plan made as a document opens is a generate like any other: the method's idle work
     (``prepare_edits``) follows it, with the document's request."""

@@ -150,3 +150,42 @@ def test_train_caches_the_two_level_models_and_says_so_the_second_time(tmp_path)
     first = choreo(*args, "--out", tmp_path / "models.pt")
     assert "trained in" in first.stdout and (tmp_path / "models.pt").is_file()
     assert "from the cache" in choreo(*args).stdout
+
+
+def test_evaluate_with_the_plan_finds_a_snap_put_into_the_written_dance(demo_song_path, demo_lib_file, tmp_path):
+    """``choreo evaluate --plan`` compares the dance with the library frames its plan plays: a
+    left arm turned 60 degrees for one frame of the written BVH is the worst moment, at its time."""
+    from scipy.spatial.transform import Rotation
+    from core.motion.bvh import write_bvh
+    from core.motion.roles import find_roles
+    from core.motion.skeleton import Motion
+    out, plan = tmp_path / "dance.bvh", tmp_path / "plan.json"
+    choreo("generate", demo_song_path, "--library", demo_lib_file, "--out", out, "--plan-json", plan)
+    clean = json.loads(choreo("evaluate", out, "--audio", demo_song_path, "--plan", plan, "--json").stdout)
+    motion = read_bvh(out)
+    arm = find_roles(motion.skeleton)["left_shoulder"]
+    frame = int(12.3 * motion.fps)
+    rotations = motion.rotations.copy()
+    rotations[frame, arm] = (Rotation.from_euler("z", 60, degrees=True) * Rotation.from_quat(rotations[frame, arm])).as_quat()
+    snapped = tmp_path / "snapped.bvh"
+    write_bvh(snapped, Motion(motion.skeleton, motion.fps, rotations, motion.translations))
+    report = json.loads(choreo("evaluate", snapped, "--audio", demo_song_path, "--plan", plan, "--json").stdout)
+    assert report["largest_step_ratio"] > max(clean["largest_step_ratio"], 1.1) + 0.5
+    worst = report["worst_moments"][0]
+    assert abs(worst["time"] - frame / motion.fps) <= 1.5 / motion.fps
+    assert {"acceleration_p99_ratio", "foot_skating", "foot_skating_library", "seam_step_ratio"} <= set(report)
+    text = choreo("evaluate", snapped, "--audio", demo_song_path, "--plan", plan).stdout
+    assert "worst moments" in text and f"{worst['time']:8.3f} s  {worst['joint']}" in text
+
+
+def test_evaluate_says_when_the_plans_library_is_not_there(demo_song_path, demo_lib_file, tmp_path):
+    out, plan = tmp_path / "dance.bvh", tmp_path / "plan.json"
+    choreo("generate", demo_song_path, "--library", demo_lib_file, "--out", out, "--plan-json", plan)
+    data = json.loads(plan.read_text())
+    data["library"] = str(tmp_path / "gone")
+    plan.write_text(json.dumps(data))
+    proc = choreo("evaluate", out, "--audio", demo_song_path, "--plan", plan, check=False)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert f"its library '{tmp_path / 'gone'}' is not there; give one with --library" in proc.stderr
+    ok = choreo("evaluate", out, "--audio", demo_song_path, "--plan", plan, "--library", demo_lib_file, "--json")
+    assert "largest_step_ratio" in json.loads(ok.stdout)

@@ -110,8 +110,8 @@ def test_a_rate_limited_correction_ramps_at_the_step_and_is_zero_where_it_must_b
 
 def test_a_hold_that_a_pinned_span_ends_early_lets_the_foot_go_at_a_contacts_speed(demo_library):
     """The body drifts 20 cm while the feet are planted; the second half may not be edited (a pin):
-    the ankle leaves its held point no faster than SPEED_OFF, not in one frame."""
-    from core.motion.feet import SPEED_OFF
+    the ankle leaves its held point no faster than CORRECTION_SPEED, not in one frame."""
+    from core.motion.feet import CORRECTION_SPEED
     rotations, translations = standing(demo_library, n=90)
     translations[:, 0, 0] += np.linspace(0, 20.0, 90)
     motion = Motion(demo_library.skeleton, 30.0, rotations, translations)
@@ -120,7 +120,7 @@ def test_a_hold_that_a_pinned_span_ends_early_lets_the_foot_go_at_a_contacts_spe
     ankle = demo_library.roles["left_foot"]
     steps = np.linalg.norm(np.diff(held[:, ankle], axis=0), axis=1)
     own = np.linalg.norm(np.diff(joint_positions(motion)[:, ankle], axis=0), axis=1).max()
-    assert steps.max() <= SPEED_OFF * motion.skeleton.scale() / 30.0 + own + 1e-9
+    assert steps.max() <= CORRECTION_SPEED * motion.skeleton.scale() / 30.0 + own + 1e-9
     assert np.allclose(held[60:, ankle], joint_positions(motion)[60:, ankle])  # the pinned half as it was
     assert np.abs(held[:20, ankle] - held[0, ankle]).max() < 1e-6 * motion.skeleton.scale()  # held before
 
@@ -135,7 +135,7 @@ def test_on_real_captures_the_clean_up_moves_no_foot_faster_than_a_contact_near_
     from conftest import SR, click_track
     from core.library import build_library
     from core.methods import METHODS
-    from core.motion.feet import SPEED_OFF
+    from core.motion.feet import CORRECTION_SPEED
     from core.project import Project
     from core.quality import near_seams
     from core.stitch import TRANSITION, assemble
@@ -159,5 +159,155 @@ def test_on_real_captures_the_clean_up_moves_no_foot_faster_than_a_contact_near_
         pos = joint_positions(motion)[:, heels]
         step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)  # [T - 1, 2]
         steps[feet] = step[near_seams(len(step), seams, int(np.ceil(TRANSITION * motion.fps)))]
-    limit = SPEED_OFF * lib.skeleton.scale() / lib.fps
+    limit = CORRECTION_SPEED * lib.skeleton.scale() / lib.fps
     assert steps[True].max() <= steps[False].max() + limit * (1 + 1e-6)
+
+
+# -- contacts a dancer would call contacts: synthetic feet whose contact phases are known ------------
+
+FPS, SCALE = 30.0, 100.0  # a skeleton 100 units long (centimetres)
+
+
+def feet_positions(demo_library, heel: np.ndarray, toe_lead: float = 15.0, toe_lift: float = 1.0) -> np.ndarray:
+    """Joint positions [T, J, 3] whose left and right heels follow ``heel`` [T, 2, 3] and whose toes
+    lie ``toe_lead`` ahead of them, ``toe_lift`` times as high (other joints at the origin)."""
+    roles = demo_library.roles
+    pos = np.zeros((len(heel), demo_library.skeleton.n_joints, 3))
+    for side, name in enumerate(("left", "right")):
+        pos[:, roles[f"{name}_foot"]] = heel[:, side]
+        pos[:, roles[f"{name}_toe"]] = heel[:, side] * [1.0, toe_lift, 1.0] + [0.0, 0.0, toe_lead]
+    return pos
+
+
+def walk(seconds: float = 4.0, stance: float = 0.6, swing: float = 0.4, stride: float = 120.0,
+         lift: float = 12.0) -> tuple[np.ndarray, np.ndarray]:
+    """Heels [T, 2, 3] of a walk (each foot stands ``stance`` s, then swings ``stride`` forward in
+    ``swing`` s, lifted by up to ``lift``; the right half a cycle after the left) and the known
+    stance frames [T, 2]."""
+    t = np.arange(int(seconds * FPS)) / FPS
+    period = stance + swing
+    heel, standing = np.zeros((len(t), 2, 3)), np.zeros((len(t), 2), bool)
+    for side in range(2):
+        phase = (t + side * period / 2) % period
+        cycle = np.floor((t + side * period / 2) / period)
+        s = np.clip((phase - stance) / swing, 0, 1)  # 0 in stance, 0..1 through the swing
+        heel[:, side, 2] = stride * (cycle + 0.5 * (1 - np.cos(np.pi * s)))
+        heel[:, side, 1] = lift * np.sin(np.pi * s)
+        heel[:, side, 0] = 10.0 * (1 - 2 * side)
+        standing[:, side] = phase < stance
+    return heel, standing
+
+
+def runs(on: np.ndarray) -> int:
+    return int(np.diff(np.concatenate([[0], on.astype(int)])).clip(0).sum())
+
+
+def test_a_walk_has_one_contact_per_stance_and_none_in_the_swing(demo_library):
+    """The swing's toe clears the floor by a fifth of the heel's lift (2.4 cm), as a walker's does."""
+    heel, standing = walk()
+    contacts = foot_contacts(feet_positions(demo_library, heel, toe_lift=0.2), demo_library.roles, FPS, SCALE)
+    for side in range(2):
+        assert runs(contacts[:, side]) == runs(standing[:, side])  # no stance split, none merged
+        # a stance is found whole, give or take the two frames where the heel lands or leaves
+        assert (contacts[:, side] != standing[:, side]).sum() <= 4 * runs(standing[:, side])
+        assert not contacts[heel[:, side, 1] > 0.5 * 12.0, side].any()  # never in mid-swing
+
+
+def test_a_jump_has_no_contact_in_the_air_and_lands_on_a_new_one(demo_library):
+    t = np.arange(int(2.0 * FPS)) / FPS
+    air = (t > 0.6) & (t < 1.0)
+    height = np.where(air, 4 * 30.0 * (t - 0.6) * (1.0 - t) / 0.4 ** 2, 0.0)  # a 30 cm parabola
+    heel = np.zeros((len(t), 2, 3))
+    heel[:, :, 1] = height[:, None]
+    heel[:, 0, 0], heel[:, 1, 0] = 10.0, -10.0
+    contacts = foot_contacts(feet_positions(demo_library, heel), demo_library.roles, FPS, SCALE)
+    assert not contacts[height > 0.05 * SCALE].any()
+    assert contacts[t < 0.55].all() and contacts[t > 1.05].all()
+    assert runs(contacts[:, 0]) == runs(contacts[:, 1]) == 2
+
+
+def test_a_glide_is_one_contact_that_moves(demo_library):
+    """A ballroom glide: the foot stays on the floor and slides 60 cm/s for a second."""
+    t = np.arange(int(2.5 * FPS)) / FPS
+    s = np.clip((t - 0.5) / 1.0, 0, 1)
+    heel = np.zeros((len(t), 2, 3))
+    heel[:, 0, 2] = 60.0 * (s - np.sin(2 * np.pi * s) / (2 * np.pi))  # 60 cm, gently in and out
+    heel[:, 0, 0], heel[:, 1, 0] = 10.0, -10.0
+    contacts = foot_contacts(feet_positions(demo_library, heel), demo_library.roles, FPS, SCALE)
+    assert contacts.all()
+
+
+def gliding(demo_library, speed: float, drift: float = 6.0, n: int = 60):
+    """The standing pose sliding forward at ``speed`` (units/s) as placed, and the same with a
+    join's drift of ``drift`` sideways added smoothly over the second half (the joined dance)."""
+    rotations, translations = standing(demo_library, n)
+    translations[:, 0, 2] += speed * np.arange(n) / 30.0
+    placed = Motion(demo_library.skeleton, 30.0, rotations, translations)
+    joined = translations.copy()
+    s = np.clip(np.arange(n) / (n / 2) - 1, 0, 1)
+    joined[:, 0, 0] += drift * s * s * (3 - 2 * s)
+    return placed, Motion(demo_library.skeleton, 30.0, rotations, joined)
+
+
+def placed_ankles(motion: Motion, roles) -> tuple[np.ndarray, np.ndarray]:
+    from core.motion.kinematics import forward_kinematics
+    glob_q, pos = forward_kinematics(motion)
+    ankles = [roles["left_foot"], roles["right_foot"]]
+    return pos[:, ankles], glob_q[:, ankles]
+
+
+def test_a_glide_in_the_source_slides_in_the_result_without_the_joins_drift(demo_library):
+    from core.motion.feet import GLIDE_SPEED
+    roles = demo_library.roles
+    speed = 2 * GLIDE_SPEED * demo_library.skeleton.scale()
+    placed, joined = gliding(demo_library, speed)
+    held = joint_positions(hold_planted_feet(joined, np.ones((60, 2), bool), roles,
+                                             placed=placed_ankles(placed, roles)))
+    source = joint_positions(placed)
+    for side in ("left", "right"):
+        ankle, toe = roles[f"{side}_foot"], roles[f"{side}_toe"]
+        # the foot glides exactly as in the source: not held still (a stamp), not drifting sideways
+        assert np.abs(held[:, ankle] - source[:, ankle]).max() < 1e-6 * demo_library.skeleton.scale()
+        assert np.abs(held[:, toe] - source[:, toe]).max() < 1e-6 * demo_library.skeleton.scale()
+
+
+def test_a_foot_creeping_slower_than_a_glide_is_held_still_then_trails_its_source(demo_library):
+    """A planted foot creeping 5 cm/s in the source stands still until it is HOLD_REACH behind,
+    then follows that far behind: the creep is taken out, a slow real move is not lost."""
+    from core.motion.feet import HOLD_REACH, PLANT_SPEED
+    roles = demo_library.roles
+    scale = demo_library.skeleton.scale()
+    placed, joined = gliding(demo_library, 0.5 * PLANT_SPEED * scale, drift=0.0)
+    held = joint_positions(hold_planted_feet(joined, np.ones((60, 2), bool), roles,
+                                             placed=placed_ankles(placed, roles)))
+    ankle = roles["left_foot"]
+    source = joint_positions(placed)[:, ankle]
+    behind = np.linalg.norm(source - source[0], axis=1)
+    still = behind <= HOLD_REACH * scale
+    assert still[:20].all() and not still[-10:].any()
+    assert np.abs(held[still, ankle] - held[0, ankle]).max() < 1e-6 * scale
+    trailing = np.linalg.norm(held[~still, ankle] - source[~still], axis=1)
+    assert np.allclose(trailing, HOLD_REACH * scale)
+
+
+def test_a_held_leg_keeps_its_knee_bent_forward_through_a_straightening(demo_library):
+    """The body moves forward 40 cm and back over planted feet: the legs straighten as far as they
+    reach; the knee's angle never passes straight and its plane never flips."""
+    from core.motion.feet import _across, knee_directions
+    from core.motion.kinematics import forward_kinematics, quat_rotate
+    roles = demo_library.roles
+    rotations, translations = standing(demo_library, n=90)
+    translations[:, 0, 2] += 40.0 * np.sin(np.pi * np.arange(90) / 89)
+    translations[:, 0, 1] += 8.0 * np.sin(np.pi * np.arange(90) / 89)
+    motion = Motion(demo_library.skeleton, 30.0, rotations, translations)
+    knees = knee_directions(Motion(demo_library.skeleton, 30.0, *standing(demo_library, 5)), roles)
+    glob_q, pos = forward_kinematics(hold_planted_feet(motion, np.ones((90, 2), bool), roles, knees=knees))
+    for side, name in enumerate(("left", "right")):
+        hip, knee, ankle = roles[f"{name}_hip"], roles[f"{name}_knee"], roles[f"{name}_foot"]
+        thigh, shin = pos[:, hip] - pos[:, knee], pos[:, ankle] - pos[:, knee]
+        angle = np.degrees(np.arccos((thigh * shin).sum(1) / np.linalg.norm(thigh, axis=1) / np.linalg.norm(shin, axis=1)))
+        assert angle.max() < 180.0 and angle.min() > 30.0
+        across = _across(pos[:, hip], pos[:, knee], pos[:, ankle])
+        forward = quat_rotate(glob_q[:, hip], np.broadcast_to(knees[side], (90, 3)))
+        assert ((across * forward).sum(1) > 0).all()  # on the side the knee bends to, every frame
+        assert np.abs(pos[:, ankle] - pos[0, ankle]).max() < 0.2 * demo_library.skeleton.scale()

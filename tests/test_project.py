@@ -23,14 +23,14 @@ def test_generate_keeps_pins_and_fills_every_other_bar(project):
 
 
 def test_a_dance_at_a_frame_rate_is_assembled_once_per_plan(project, monkeypatch):
-    """The CLI writes the dance and then reports on it: one assembly, not two (the report's
-    baseline, the sources cut together, is another assembly, at the plan's own rate)."""
+    """The CLI writes the dance and then reports on it: one assembly of the dance, not two (the
+    report's baseline, the sources cut together at the same rate, is another kind of assembly)."""
     import core.stitch
     calls = []
     assemble = core.stitch.assemble
 
     def counted(*a, **k):
-        if "fps" in k:
+        if "fps" in k and k.get("join") != "cut":
             calls.append(k["fps"])
         return assemble(*a, **k)
     monkeypatch.setattr(core.stitch, "assemble", counted)

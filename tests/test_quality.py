@@ -68,3 +68,47 @@ def test_foot_skating_measures_sliding_in_contact():
 
 def test_diversity_is_the_mean_pairwise_distance():
     assert diversity(np.array([[0.0, 0], [3, 4], [0, 0]])) == pytest.approx((5 + 0 + 5) / 3)
+
+
+def test_step_ratios_compare_each_joint_with_its_own_fastest_source_step_and_skip_the_seams():
+    """Two joints moving 1 and 4 units a frame in the sources; the dance moves them as the
+    sources do but for a 3-unit snap of joint 0 at frame pair 20 and a cut at seam 30."""
+    T = 50
+    sources = np.zeros((T, 2, 3))
+    sources[:, 0, 0] = np.arange(T) * 1.0
+    sources[:, 1, 0] = np.arange(T) * 4.0
+    sources[30:, :, 2] += 100.0  # the cut between two placements: not a motion
+    dance = sources.copy()
+    dance[21:, 0, 0] += 2.0  # joint 0 steps 3 from frame 20 to 21
+    dance[30:, :, 2] += 50.0  # a jump at the seam, which the seam ratio measures instead
+    from core.quality import step_ratios, worst_moments
+    ratios = step_ratios(dance, sources, np.array([30]))
+    assert ratios[20, 0] == pytest.approx(3.0) and ratios[29].tolist() == [0.0, 0.0]
+    assert ratios.max() == pytest.approx(3.0)
+    moments = worst_moments(ratios, fps=10.0, names=["Snapped", "Steady"], n=2)
+    assert moments[0] == {"time": pytest.approx(2.1), "joint": "Snapped", "ratio": pytest.approx(3.0)}
+    assert abs(moments[1]["time"] - 2.1) >= 0.5  # the next worst is another moment, not the same one
+
+
+def test_the_report_of_a_stitched_dance_flags_a_snap_inserted_between_seams(demo_library, demo_song_path):
+    from core.project import Project
+    from core.quality import dance_report
+    p = Project(song_path=str(demo_song_path))
+    p.library = demo_library
+    plan = p.generate()
+    dance = p.stitched()
+    clean = dance_report(demo_library, plan, dance.motion, dance.seams, p.song.grid.beats)
+    # the left arm turned by 60 degrees for one frame, halfway between two seams
+    frame = int((dance.seams[4] + dance.seams[5]) // 2)
+    rotations = dance.motion.rotations.copy()
+    arm = demo_library.roles["left_shoulder"]
+    from scipy.spatial.transform import Rotation
+    rotations[frame, arm] = (Rotation.from_euler("z", 60, degrees=True) * Rotation.from_quat(rotations[frame, arm])).as_quat()
+    snapped = Motion(dance.motion.skeleton, dance.motion.fps, rotations, dance.motion.translations)
+    report = dance_report(demo_library, plan, snapped, dance.seams, p.song.grid.beats)
+    assert report["largest_step_ratio"] > max(clean["largest_step_ratio"], 1.1) + 0.5
+    assert report["acceleration_p99_ratio"] >= clean["acceleration_p99_ratio"]
+    worst = report["worst_moments"][0]
+    assert abs(worst["time"] - frame / dance.motion.fps) <= 1.5 / dance.motion.fps
+    assert worst["joint"] in demo_library.skeleton.names[arm:arm + 4]  # the arm or a joint below it
+    assert report["seam_step_ratio"] == pytest.approx(clean["seam_step_ratio"])  # no seam near it

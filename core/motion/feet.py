@@ -1,4 +1,4 @@
-"""Foot contacts and the clean-up that keeps planted feet where they landed.
+"""Foot contacts and the clean-up that takes the joins' sliding out of planted feet.
 
 Contacts are detected on the source motion (in a stitched dance: on the pieces
 as placed, before any join corrected them), per foot, from the height and
@@ -6,32 +6,43 @@ horizontal speed of heel (the foot joint) and toe, with hysteresis: a contact
 starts where the lower of heel and toe is within CONTACT_ON of its standing
 height and the foot moves slower than SPEED_ON, and lasts until it rises past
 CONTACT_OFF or moves faster than SPEED_OFF (heights in skeleton scales, speeds
-in scales per second).
+in scales per second). A glide on the floor stays one contact; a walk's swing
+ends it.
 
-The clean-up holds each planted foot as it is at its contact's flattest frame
-(heel and toe lowest): that position by two-bone IK of hip, knee and ankle (the
-knee stays in the plane it bends in, the reach is clamped so the knee never
-snaps straight) and that world orientation of the foot, blending in and out
-over BLEND frames around each contact. The correction of the ankle's position
-changes by at most SPEED_OFF (the fastest a foot in contact moves) from one frame
-to the next (``rate_limited``), and the orientation follows it in proportion: a
-hold that must end sooner than its ramp (a pinned span begins, the held point is
-far from the foot after a seam) lets the foot slide there at that speed rather
-than snap. A foot that does not slide is left exactly as it is.
+In contact the clean-up makes the foot move as it moves in the pieces as placed,
+from the frame it lands on (the contact's flattest frame, heel and toe lowest):
+the joins' drift is taken out, while the dancer's own glide or pivot is kept
+(steps faster than GLIDE_SPEED are followed, slower than PLANT_SPEED held still,
+``glide_weights``, a foot held no farther than HOLD_REACH from its creeping source);
+the foot's height is the placed foot's own. The ankle gets
+there by two-bone IK of hip, knee and ankle (the knee stays on the side of the
+leg it bends to, ``knee_directions``; the reach is clamped so the knee never
+snaps straight), the foot's world orientation turns as the placed foot's does.
+Between contacts the correction passes from one contact's to the next, and it
+fades in and out within FADE (``_fade_weights``); it changes by at most
+CORRECTION_SPEED from one frame to the next (``rate_limited``, the turn at the
+toe's reach of that speed): a hold that must end sooner (a pinned span begins)
+lets the foot slide there at that speed rather than snap. A foot already where
+it is held is left exactly as it is.
 """
 from __future__ import annotations
 
 import logging
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .kinematics import forward_kinematics, quat_multiply, quat_rotate
 from .skeleton import Motion
 
 CONTACT_ON, CONTACT_OFF = 0.03, 0.05
-SPEED_ON, SPEED_OFF = 0.5, 1.0
-BLEND = 4
+SPEED_ON, SPEED_OFF = 0.5, 2.0  # a glide stays a contact; a walk's swing (4-5 scales/s) does not
+CORRECTION_SPEED = 1.0  # scales per second: the fastest the clean-up's correction of a foot changes
+PLANT_SPEED, GLIDE_SPEED = 0.1, 0.3  # scales per second: ``glide_weights``
+HOLD_REACH = 0.05  # scales: the farthest a held foot stays behind its slowly creeping source
+FADE = 0.15  # s: the longest a held foot's correction takes to fade in or out
 MAX_REACH = 0.999  # of the leg's length
+KNEE_BENT = 0.1  # of the thigh's length: a knee this far off the hip-ankle line says where it bends
 SIDES = ("left", "right")
 log = logging.getLogger("choreo")
 
@@ -72,20 +83,33 @@ def foot_contacts(positions: np.ndarray, roles: dict[str, int], fps: float, scal
     return hysteresis(*contact_evidence(positions, roles, fps, scale, standing))
 
 
-def _ramps(on: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Hold weights [T] of one foot from its contacts ``on`` [T] (1 in contact, ramping to 0 over
-    BLEND frames before and after), and each frame's distance to the last contact frame before
-    it and to the next after it."""
+def fade_frames(fps: float) -> int:
+    """Frames over which a held foot's correction fades in before a contact and out after it."""
+    return max(1, int(np.ceil(FADE * fps)))
+
+
+def _fade_weights(on: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For one foot's contacts ``on`` [T]: each frame's weights [T] of the last contact before it
+    and of the next after it (1 in contact; between two contacts they share the gap, a smooth
+    step from one to the other, and fade to 0 within ``fade_frames`` of each), and the indices
+    [T] of those two contact frames (clipped into range where there is none)."""
     T = len(on)
     frames = np.arange(T)
-    dist_after = frames - np.maximum.accumulate(np.where(on, frames, -10 * T))
-    dist_before = np.minimum.accumulate(np.where(on, frames, 10 * T)[::-1])[::-1] - frames
-    return np.clip(1 - np.minimum(dist_after, dist_before) / (BLEND + 1), 0, 1), dist_after, dist_before
+    last = np.maximum.accumulate(np.where(on, frames, -1))
+    following = np.minimum.accumulate(np.where(on, frames, T)[::-1])[::-1]
+    after = np.where(last >= 0, frames - last, np.inf)
+    before = np.where(following < T, following - frames, np.inf)
+    span = np.clip(after + before, 1, fade_frames(fps) + 1)
+    w_after = np.clip(1 - after / span, 0, 1)
+    w_before = np.clip(1 - before / span, 0, 1)
+    smooth = lambda w: w * w * (3 - 2 * w)  # noqa: E731  (h(w) + h(1 - w) = 1: a shared gap stays whole)
+    return smooth(w_after), smooth(w_before), np.clip(last, 0, T - 1), np.clip(following, 0, T - 1)
 
 
-def hold_weights(contacts: np.ndarray) -> np.ndarray:
+def hold_weights(contacts: np.ndarray, fps: float) -> np.ndarray:
     """[T, 2] how much ``hold_planted_feet`` holds each foot at each frame, from contacts [T, 2]."""
-    return np.stack([_ramps(contacts[:, side])[0] for side in range(contacts.shape[1])], axis=1)
+    return np.stack([np.maximum(*_fade_weights(contacts[:, side], fps)[:2]) for side in range(contacts.shape[1])],
+                    axis=1)
 
 
 def rate_limited(wanted: np.ndarray, zero: np.ndarray, step: float,
@@ -159,11 +183,97 @@ def _inverse(q: np.ndarray) -> np.ndarray:
     return q * [-1.0, -1.0, -1.0, 1.0]
 
 
+def _across(H: np.ndarray, K: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """The knee's offset [n, 3] from the hip-ankle line of legs (hip H, knee K, ankle A [n, 3])."""
+    u = (A - H) / np.maximum(np.linalg.norm(A - H, axis=1, keepdims=True), 1e-12)
+    return (K - H) - ((K - H) * u).sum(1, keepdims=True) * u
+
+
+def knee_directions(motion: Motion, roles: dict[str, int]) -> np.ndarray | None:
+    """[2, 3] the way each knee bends, in its thigh's frame: the mean direction of the knee's
+    offset from the hip-ankle line over the frames whose knee bends by more than KNEE_BENT of
+    the thigh's length; None when the legs are not two-bone chains or never bend."""
+    chains = _chains(motion, roles)
+    if chains is None:
+        return None
+    glob_q, pos = forward_kinematics(motion)
+    out = []
+    for hip, knee, ankle in chains:
+        across = _across(pos[:, hip], pos[:, knee], pos[:, ankle])
+        thigh = np.linalg.norm(pos[:, knee] - pos[:, hip], axis=1)
+        bent = np.linalg.norm(across, axis=1) > KNEE_BENT * thigh
+        if not bent.any():
+            return None
+        local = quat_rotate(_inverse(glob_q[bent, hip]), across[bent])
+        mean = (local / np.linalg.norm(local, axis=1, keepdims=True)).mean(0)
+        if np.linalg.norm(mean) < 1e-6:
+            return None
+        out.append(mean / np.linalg.norm(mean))
+    return np.array(out)
+
+
+def glide_weights(speed: np.ndarray) -> np.ndarray:
+    """How much of a planted foot's own motion is kept, from its speed (scales per second): none
+    below PLANT_SPEED (a foot on the floor that creeps: capture noise, the time-stretch), all of
+    it from GLIDE_SPEED on (a slide on purpose), linear between."""
+    return np.clip((speed - PLANT_SPEED) / (GLIDE_SPEED - PLANT_SPEED), 0.0, 1.0)
+
+
+def _reference_path(positions: np.ndarray | None, orientations: np.ndarray | None, seams: np.ndarray,
+                    T: int, fps: float, scale: float) -> tuple[np.ndarray, np.ndarray, Rotation]:
+    """A held foot's reference: the placed ankle's path [T, 3], the same with its steps weighted
+    by ``glide_weights`` [T, 3], and its world orientation [T], each continued across the seams
+    (the step into a new piece is a cut, not a motion of the foot); heights are the placed
+    foot's own. Without positions a foot standing still."""
+    if positions is None:
+        return np.zeros((T, 3)), np.zeros((T, 3)), Rotation.identity(T)
+    steps = np.diff(positions, axis=0)
+    seams = np.asarray(seams, int)
+    inside = seams[(seams >= 1) & (seams < T)]
+    steps[inside - 1] = 0.0
+    weights = glide_weights(np.linalg.norm(steps[:, [0, 2]], axis=1) * fps / scale)
+    paths = []
+    for w in (1.0, weights[:, None]):
+        path = np.concatenate([np.zeros((1, 3)), np.cumsum(steps * w, axis=0)])
+        path[:, 1] = positions[:, 1]  # never a sum that drifts
+        paths.append(path)
+    turns = Rotation.from_quat(orientations)
+    # per piece one right factor that makes the orientation continue the piece before: the
+    # world-frame turn from one frame to another, turns[b] * turns[a].inv(), is then the
+    # placed foot's own within a piece and leaves out the cut between pieces
+    factors = np.tile([0.0, 0.0, 0.0, 1.0], (T, 1))
+    factor = Rotation.identity()
+    for s in inside:
+        factor = turns[s].inv() * turns[s - 1] * factor
+        factors[s:] = factor.as_quat()
+    return paths[0], paths[1], turns * Rotation.from_quat(factors)
+
+
+def _faded(held: np.ndarray, on: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Corrections [T, D] that are ``held`` [T, D] in contact (``on`` [T]), pass from one contact's
+    to the next over the gap between them and fade out within ``fade_frames`` of a contact
+    (``_fade_weights``); and [T] bool, where no contact reaches (the correction is zero there)."""
+    w_after, w_before, last, following = _fade_weights(on, fps)
+    out = w_after[:, None] * held[last] + w_before[:, None] * held[following]
+    out[on] = held[on]
+    return out, (w_after <= 0) & (w_before <= 0) & ~on
+
+
 def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int],
-                      editable: np.ndarray | None = None, cut: tuple[bool, bool] = (False, False)) -> Motion:
-    """The motion with each foot held where its contacts [T, 2] began (see the module docstring);
-    only frames where ``editable`` [T] is true change (e.g. not a pinned span). ``cut``: the motion
-    is a stretch of a longer one, cut at a frame before (after) it where no foot is held."""
+                      editable: np.ndarray | None = None, cut: tuple[bool, bool] = (False, False),
+                      placed: tuple[np.ndarray, np.ndarray] | None = None, seams: np.ndarray = (),
+                      knees: np.ndarray | None = None) -> Motion:
+    """The motion with each planted foot following its reference from where it lands (see the
+    module docstring); only frames where ``editable`` [T] is true change (e.g. not a pinned span).
+
+    contacts : [T, 2] bool, per foot
+    cut : the motion is a stretch of a longer one, cut at a frame before (after) it where no
+        foot is held
+    placed : the ankles' world positions [T, 2, 3] and orientations [T, 2, 4] in the pieces as
+        placed, before the joins corrected them, cut together at ``seams`` (frames); without
+        them a planted foot stands still
+    knees : [2, 3] ``knee_directions``, the way each knee bends (of this motion when not given)
+    """
     chains = _chains(motion, roles)
     if chains is None:
         log.warning("the legs are not hip-knee-ankle chains; feet are left as they are")
@@ -172,38 +282,49 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
     rotations = motion.rotations.copy()
     glob_q, pos = forward_kinematics(motion)
     scale = motion.skeleton.scale()
-    frames = np.arange(T)
+    step = CORRECTION_SPEED * scale / motion.fps
+    knees = knee_directions(motion, roles) if knees is None else knees
     for side, (hip, knee, ankle) in enumerate(chains):
         on = contacts[:, side]
+        if editable is not None:
+            on = on & editable
         if not on.any():
             continue
-        # each contact holds the foot as it is at the contact's flattest frame (heel and toe lowest)
+        toe = roles[f"{SIDES[side]}_toe"]
+        # each contact holds the foot as it is at the contact's flattest frame (heel and toe
+        # lowest); heights within a billionth of the skeleton of the lowest are ties, the first
+        # taken: a turned or moved copy of the dance then holds the same frames
         edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
         begin, end = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        # heights within a billionth of the skeleton of the lowest are ties, the first taken: a
-        # turned or moved copy of the dance then holds the same frames
-        flatness = pos[:, ankle, 1] + pos[:, roles[f"{SIDES[side]}_toe"], 1]
+        flatness = pos[:, ankle, 1] + pos[:, toe, 1]
         flat = np.array([a + int(np.argmax(flatness[a:b] <= flatness[a:b].min() + 1e-9 * scale))
                          for a, b in zip(begin, end)])
         landed = np.zeros(T, int)
         landed[begin] = flat
-        landed = np.maximum.accumulate(np.where(np.isin(frames, begin), landed, 0))
-        # the held point of a ramp is that of the nearest contact
-        w, dist_after, dist_before = _ramps(on)
+        landed = np.maximum.accumulate(np.where(np.isin(np.arange(T), begin), landed, 0))
+        path, gliding, turns = _reference_path(None if placed is None else placed[0][:, side],
+                                               None if placed is None else placed[1][:, side], seams, T,
+                                               motion.fps, scale)
+        # in contact the foot moves as its reference does from the landing on: the joins' drift
+        # is taken out, the dancer's own glide or pivot kept, a creep held up to HOLD_REACH
+        held = (gliding - gliding[landed]) - (path - path[landed])
+        held *= np.minimum(1.0, HOLD_REACH * scale / np.maximum(np.linalg.norm(held, axis=1), 1e-300))[:, None]
+        shift = pos[landed, ankle] + path - path[landed] + held - pos[:, ankle]
+        if placed is not None:
+            shift[:, 1] = path[:, 1] - pos[:, ankle, 1]
+        own = Rotation.from_quat(glob_q[:, ankle])
+        turn = (turns * turns[landed].inv() * own[landed] * own.inv()).as_rotvec()
+        shift, free = _faded(np.where(on[:, None], shift, 0.0), on, motion.fps)
+        turn, _ = _faded(np.where(on[:, None], turn, 0.0), on, motion.fps)
         if editable is not None:
-            w = w * editable
-        anchor = np.where(on, landed, np.where(dist_after <= dist_before,
-                                               landed[np.clip(frames - dist_after, 0, T - 1)],
-                                               np.clip(frames + dist_before, 0, T - 1)))
-        # the correction may change by at most a contact's own speed limit a frame: entering,
-        # leaving or losing a hold (a pinned span, a jump of the held point) never snaps the foot
-        wanted = w[:, None] * (pos[anchor, ankle] - pos[:, ankle])
-        shift = rate_limited(wanted, w <= 0, SPEED_OFF * scale / motion.fps, cut)
-        full = np.linalg.norm(pos[anchor, ankle] - pos[:, ankle], axis=1)
-        w = np.where(full > 1e-12, np.minimum(np.linalg.norm(shift, axis=1) / np.maximum(full, 1e-12), 1.0), w)
+            free = free | ~editable
+        # neither correction changes faster than a contact's own speed limit (the toe's for the
+        # turn): entering, leaving or losing a hold (a pinned span) never snaps the foot
+        foot_length = max(float(np.linalg.norm(motion.skeleton.offsets[toe])), 1e-6 * scale)
+        shift = rate_limited(np.where(free[:, None], 0.0, shift), free, step, cut)
+        turn = rate_limited(np.where(free[:, None], 0.0, turn), free, step / foot_length, cut)
         # a frame whose foot is where it is held is left exactly as it is
-        sel = np.flatnonzero(w > 0)
-        sel = sel[np.abs(shift[sel]).max(axis=1) >= 1e-9]
+        sel = np.flatnonzero((np.abs(shift).max(axis=1) >= 1e-9) | (np.abs(turn).max(axis=1) >= 1e-9))
         if not len(sel):
             continue
         H, K, A = pos[sel, hip], pos[sel, knee], pos[sel, ankle]
@@ -215,7 +336,16 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         d = np.clip(np.linalg.norm(to, axis=1), np.abs(l1 - l2) + 1e-6,
                     np.maximum(MAX_REACH * (l1 + l2), d_now))  # no knee pops; a straight leg stays as it was
         u = to / np.maximum(np.linalg.norm(to, axis=1, keepdims=True), 1e-12)
-        bend = (K - H) - ((K - H) * u).sum(1, keepdims=True) * u  # the knee's side of the hip-target line, kept
+        # the knee stays on the side of the leg it is on (off the hip-ankle line, carried over to
+        # the hip-target line); a leg too straight to say which side that is bends the way its
+        # knee does (knee_directions), so the knee's plane never flips
+        bend = _across(H, K, A)
+        if knees is not None:
+            u_now = (A - H) / np.maximum(d_now[:, None], 1e-12)
+            hint = quat_rotate(glob_q[sel, hip], np.broadcast_to(knees[side], (len(sel), 3)))
+            hint = hint - (hint * u_now).sum(1, keepdims=True) * u_now
+            bend = bend + KNEE_BENT * l1[:, None] * hint / np.maximum(np.linalg.norm(hint, axis=1, keepdims=True), 1e-12)
+        bend = bend - (bend * u).sum(1, keepdims=True) * u
         bend /= np.maximum(np.linalg.norm(bend, axis=1, keepdims=True), 1e-12)
         cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2 * l1 * d), -1, 1)
         K2 = H + l1[:, None] * (cos_a[:, None] * u + np.sqrt(1 - cos_a ** 2)[:, None] * bend)
@@ -228,10 +358,6 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         parent_g = glob_q[sel, parent] if parent >= 0 else np.broadcast_to([0.0, 0.0, 0.0, 1.0], (len(sel), 4))
         rotations[sel, hip] = quat_multiply(_inverse(parent_g), hip_new)
         rotations[sel, knee] = quat_multiply(_inverse(hip_new), knee_new)
-        # the planted foot keeps the orientation of that frame too (blended like the position)
-        own, held = glob_q[sel, ankle], glob_q[anchor[sel], ankle]
-        held = held * np.where((own * held).sum(1, keepdims=True) < 0, -1.0, 1.0)
-        foot = (1 - w[sel, None]) * own + w[sel, None] * held
-        foot /= np.linalg.norm(foot, axis=1, keepdims=True)
+        foot = quat_multiply(Rotation.from_rotvec(turn[sel]).as_quat(), glob_q[sel, ankle])
         rotations[sel, ankle] = quat_multiply(_inverse(knee_new), foot)
     return Motion(motion.skeleton, motion.fps, rotations, motion.translations)
