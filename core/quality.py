@@ -11,11 +11,11 @@
   segment seams, divided by the same inside segments (1 means seamless); and the seam
   step ratio: the largest joint displacement from a frame to the next within a join
   window of a seam, over the largest of the source frames as the plan plays them;
-- whole-dance motion: the largest displacement of each joint from a frame to the next
-  over frame pairs that do not straddle a seam, over the same joint's largest in the
-  source frames as the plan plays them (``step_ratios``; the worst joint's ratio is the
-  report's), and the 99th percentile of the key joints' acceleration over the sources'
-  (``acceleration_ratio``); the worst moments say where (``worst_moments``);
+- whole-dance motion: the largest joint displacement from a frame to the next over the
+  frame pairs that do not straddle a seam, over the largest of the source frames as the
+  plan plays them (``step_ratios``), and the 99th percentile of the key joints'
+  acceleration over the sources' (``acceleration_ratio``); the worst moments say where
+  and which joint (``worst_moments``);
 - foot skating: mean horizontal speed of a foot while it is in ground contact
   (lower than 3 % of the skeleton's scale above the floor), in scales per second;
 - diversity: mean pairwise distance of motion feature vectors across dances.
@@ -131,17 +131,13 @@ def straddling(n_pairs: int, seams: np.ndarray, order: int = 1) -> np.ndarray:
     return out
 
 
-def step_ratios(positions: np.ndarray, sources: np.ndarray, seams: np.ndarray) -> np.ndarray:
+def step_ratios(positions: np.ndarray, seams: np.ndarray, sources: float) -> np.ndarray:
     """[T - 1, J] each joint's displacement from a frame to the next of a dance's positions
-    [T, J, 3], over that joint's largest over the source frames as the plan plays them
-    (``sources`` [T, J, 3], cut together at ``seams``); 0 at the pairs that straddle a seam
-    (the seam step ratio measures those). Above 1 a joint moves faster than it ever does in
-    the sources: a snap."""
-    steps = np.linalg.norm(np.diff(positions, axis=0), axis=-1)
-    own = np.linalg.norm(np.diff(sources, axis=0), axis=-1)
-    own[straddling(len(own), seams)] = 0.0
-    ratios = steps / np.maximum(own.max(axis=0), 1e-12)
-    ratios[straddling(len(steps), seams)] = 0.0
+    [T, J, 3], over the largest joint displacement of its source frames as the plan plays them
+    (``source_steps``); 0 at the pairs that straddle a seam (the seam step ratio measures those).
+    Above 1 a joint moves faster than any joint of the sources ever does: a snap."""
+    ratios = np.linalg.norm(np.diff(positions, axis=0), axis=-1) / max(sources, 1e-12)
+    ratios[straddling(len(ratios), seams)] = 0.0
     return ratios
 
 
@@ -177,17 +173,18 @@ def worst_moments(ratios: np.ndarray, fps: float, names: list[str], n: int = WOR
             for t in taken]
 
 
-def motion_quality(motion: Motion, sources: Motion, seams: np.ndarray, roles: dict[str, int]) -> dict:
+def motion_quality(motion: Motion, sources: Motion, seams: np.ndarray, source_seams: np.ndarray,
+                   roles: dict[str, int]) -> dict:
     """The whole-dance figures of ``motion`` against ``sources`` (the same placements cut
-    together, at the same frame rate): the worst joint's ``step_ratios``, the
-    ``acceleration_ratio`` of the key joints and the ``worst_moments``."""
+    together at ``source_seams``, at the same frame rate): the largest of its ``step_ratios``,
+    the ``acceleration_ratio`` of the key joints and the ``worst_moments``."""
     pos, own = joint_positions(motion), joint_positions(sources)
     T = min(len(pos), len(own))
     pos, own = pos[:T], own[:T]
-    ratios = step_ratios(pos, own, seams)
+    ratios = step_ratios(pos, seams, source_steps(own, source_seams))
     key = sorted({roles[r] for r in KEY_ROLES if r in roles})
     return {"largest_step_ratio": float(ratios.max()) if ratios.size else 0.0,
-            "acceleration_p99_ratio": acceleration_ratio(pos, own, seams, key, motion.fps),
+            "acceleration_p99_ratio": acceleration_ratio(pos, own, source_seams, key, motion.fps),
             "worst_moments": worst_moments(ratios, motion.fps, list(motion.skeleton.names))}
 
 
@@ -246,7 +243,7 @@ def dance_report(lib, plan, motion: Motion, seams: np.ndarray, music_beats: np.n
     baselines = source_baselines(lib, sources, source_seams)
     report["seam_step_ratio"] = seam_step_ratio(joint_positions(motion), seams, baselines["source_largest_step"],
                                                 int(np.ceil(TRANSITION * motion.fps)))
-    whole = motion_quality(motion, sources, seams, lib.roles)
+    whole = motion_quality(motion, sources, seams, source_seams, lib.roles)
     moments = whole.pop("worst_moments")
     report.update(whole)
     report.update(baselines)

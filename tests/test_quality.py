@@ -70,24 +70,26 @@ def test_diversity_is_the_mean_pairwise_distance():
     assert diversity(np.array([[0.0, 0], [3, 4], [0, 0]])) == pytest.approx((5 + 0 + 5) / 3)
 
 
-def test_step_ratios_compare_each_joint_with_its_own_fastest_source_step_and_skip_the_seams():
+def test_step_ratios_compare_every_step_with_the_fastest_source_step_and_skip_the_seams():
     """Two joints moving 1 and 4 units a frame in the sources; the dance moves them as the
-    sources do but for a 3-unit snap of joint 0 at frame pair 20 and a cut at seam 30."""
+    sources do but for a 6-unit snap of joint 0 at frame pair 20 and a jump at seam 30."""
+    from core.quality import source_steps, step_ratios, worst_moments
     T = 50
     sources = np.zeros((T, 2, 3))
     sources[:, 0, 0] = np.arange(T) * 1.0
     sources[:, 1, 0] = np.arange(T) * 4.0
     sources[30:, :, 2] += 100.0  # the cut between two placements: not a motion
     dance = sources.copy()
-    dance[21:, 0, 0] += 2.0  # joint 0 steps 3 from frame 20 to 21
+    dance[21:, 0, 0] += 5.0  # joint 0 steps 6 from frame 20 to 21
     dance[30:, :, 2] += 50.0  # a jump at the seam, which the seam ratio measures instead
-    from core.quality import step_ratios, worst_moments
-    ratios = step_ratios(dance, sources, np.array([30]))
-    assert ratios[20, 0] == pytest.approx(3.0) and ratios[29].tolist() == [0.0, 0.0]
-    assert ratios.max() == pytest.approx(3.0)
+    seams = np.array([30])
+    assert source_steps(sources, seams) == pytest.approx(4.0)
+    ratios = step_ratios(dance, seams, source_steps(sources, seams))
+    assert ratios[20, 0] == pytest.approx(1.5) and ratios[29].tolist() == [0.0, 0.0]
+    assert ratios.max() == pytest.approx(1.5) and ratios[25].tolist() == pytest.approx([0.25, 1.0])
     moments = worst_moments(ratios, fps=10.0, names=["Snapped", "Steady"], n=2)
-    assert moments[0] == {"time": pytest.approx(2.1), "joint": "Snapped", "ratio": pytest.approx(3.0)}
-    assert abs(moments[1]["time"] - 2.1) >= 0.5  # the next worst is another moment, not the same one
+    assert moments[0] == {"time": pytest.approx(2.1), "joint": "Snapped", "ratio": pytest.approx(1.5)}
+    assert abs(moments[1]["time"] - 2.1) >= 0.5 and moments[1]["joint"] == "Steady"
 
 
 def test_the_report_of_a_stitched_dance_flags_a_snap_inserted_between_seams(demo_library, demo_song_path):

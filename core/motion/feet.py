@@ -38,11 +38,11 @@ from .skeleton import Motion
 CONTACT_ON, CONTACT_OFF = 0.03, 0.05
 SPEED_ON, SPEED_OFF = 0.5, 2.0  # a glide stays a contact; a walk's swing (4-5 scales/s) does not
 CORRECTION_SPEED = 1.0  # scales per second: the fastest the clean-up's correction of a foot changes
-PLANT_SPEED, GLIDE_SPEED = 0.1, 0.3  # scales per second: ``glide_weights``
-HOLD_REACH = 0.05  # scales: the farthest a held foot stays behind its slowly creeping source
+PLANT_SPEED, GLIDE_SPEED = 0.3, 0.8  # scales per second: ``glide_weights``
+HOLD_REACH = 0.1  # scales: the farthest a held foot stays behind its slowly creeping source
 FADE = 0.15  # s: the longest a held foot's correction takes to fade in or out
 MAX_REACH = 0.999  # of the leg's length
-KNEE_BENT = 0.1  # of the thigh's length: a knee this far off the hip-ankle line says where it bends
+KNEE_BENT = 0.2  # of the thigh's length: a knee this far off the hip-ankle line says where it bends
 SIDES = ("left", "right")
 log = logging.getLogger("choreo")
 
@@ -338,7 +338,7 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         u = to / np.maximum(np.linalg.norm(to, axis=1, keepdims=True), 1e-12)
         # the knee stays on the side of the leg it is on (off the hip-ankle line, carried over to
         # the hip-target line); a leg too straight to say which side that is bends the way its
-        # knee does (knee_directions), so the knee's plane never flips
+        # knees bend (knee_directions), so the knee's plane does not flip where the IK bends it
         bend = _across(H, K, A)
         if knees is not None:
             u_now = (A - H) / np.maximum(d_now[:, None], 1e-12)
