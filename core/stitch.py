@@ -10,12 +10,13 @@ Join policy ``"inertialise"`` (the default): at each seam one side is corrected
 over its blend window (``Placement.blend_in`` of the later placement, or
 ``blend_out`` of the earlier one when only the later is pinned): the offset
 that makes it continue the other side at that side's velocity, and the velocity
-difference, decay to zero along a cubic Hermite curve (h00 x0 + h10 v0), for
-every joint rotation and the root position, so poses and their rates are
-continuous across the seam. On an unpinned side the window grows, up to the next
-seam, until the offset term turns no joint faster than JOIN_TURN_SPEED: a large
-pose difference is joined over a longer time rather than swung through in 0.3 s. A window before a seam is the same correction run
-backwards in time. Blending moves the legs, so inside the windows the root is
+difference, decay to zero along a cubic Hermite curve (h00 x0 + h10 v0), for every
+joint rotation and the root position, so poses and their rates are continuous across
+the seam. On an unpinned side the offset's window grows, up to the next seam, until the
+offset term turns no joint faster than JOIN_TURN_SPEED and moves none faster than
+JOIN_SPEED: a large pose difference is joined over a longer time rather than swung
+through in 0.3 s (the velocity term keeps the declared window). A window before a seam
+is the same correction run backwards in time. Blending moves the legs, so inside the windows the root is
 then corrected to keep a planted foot where it stands (no sliding) and the
 lowest foot point at the height it had before blending (no floating or sinking).
 A placement whose ``join`` is ``"slerp"`` is instead cross-faded into from the one before:
@@ -31,7 +32,7 @@ Before the first placement the dancer holds its first pose, after the last its l
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -47,6 +48,7 @@ from .plan import Placement, Plan
 
 TRANSITION = 0.3
 JOIN_TURN_SPEED = 4.0  # rad/s: the fastest a join's correction turns a joint
+JOIN_SPEED = 0.5  # scales per second: the fastest a join's correction moves a joint
 STANDING_FRAMES = 20_000  # library frames a library's standing foot heights are measured on
 JOINS = ("inertialise", "cut")
 
@@ -128,6 +130,7 @@ class Stitched:
     evidence : [2, T, 2] bool, where a contact of each foot may start and where one may last
         (``core.motion.feet.contact_evidence``, on the pieces as placed)
     placed_feet : the ankles of the pieces as placed (``PlacedFeet``): what a held foot follows
+    windows : [T] bool, the frames an inertialised join changed (its windows as grown)
     library, placements, settings : what was stitched and how (fps, frames, join, feet)
     recomputed : frames this stitch computed (all of them unless it reused an earlier one)
     """
@@ -138,6 +141,7 @@ class Stitched:
     joined: Motion
     evidence: np.ndarray
     placed_feet: PlacedFeet
+    windows: np.ndarray
     library: Library = field(repr=False)
     placements: tuple[Placement, ...]
     settings: tuple
@@ -176,10 +180,11 @@ def stitch(lib: Library, placements: Plan | Sequence[Placement], fps: float | No
             done = _restitch(lib, placements, previous, margin)
             if done is not None:
                 return done
-    joined, seams, start, stay, placed = _joined(lib, placements, fps, 0, n_frames, join)
-    motion = _held(lib, placements, joined, hysteresis(start, stay), 0, placed) if feet else joined
-    return Stitched(motion, seams, joint_positions(motion), joined, np.stack([start, stay]), placed, lib, placements,
-                    settings, n_frames)
+    joined = _joined(lib, placements, fps, 0, n_frames, join)
+    motion = _held(lib, placements, joined.motion, hysteresis(joined.start, joined.stay), 0, joined.placed) \
+        if feet else joined.motion
+    return Stitched(motion, joined.seams, joint_positions(motion), joined.motion, np.stack([joined.start, joined.stay]),
+                    joined.placed, joined.windows, lib, placements, settings, n_frames)
 
 
 def _frame_spans(placements: Sequence[Placement], fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -188,12 +193,23 @@ def _frame_spans(placements: Sequence[Placement], fps: float) -> tuple[np.ndarra
     return np.ceil(spans[:, 0] * fps - 1e-9).astype(int), np.ceil(spans[:, 1] * fps - 1e-9).astype(int)
 
 
+class _Joined(NamedTuple):
+    """``_joined``'s dance before the foot clean-up, its seams (song frames), the contact
+    evidence [T, 2] of the pieces as placed (where a contact may start, where one may last),
+    the pieces' ``PlacedFeet`` and [T] bool, the frames an inertialised join changed."""
+
+    motion: Motion
+    seams: np.ndarray
+    start: np.ndarray
+    stay: np.ndarray
+    placed: PlacedFeet
+    windows: np.ndarray
+
+
 def _joined(lib: Library, placements: Sequence[Placement], fps: float, frame0: int, n_frames: int,
-            join: str) -> tuple[Motion, np.ndarray, np.ndarray, np.ndarray, PlacedFeet]:
+            join: str) -> _Joined:
     """The placements placed and joined over song frames frame0 .. frame0 + n_frames - 1 (the
-    first one's heading and ground position those of its source): the dance before the foot
-    clean-up, its seams (song frames), the contact evidence [n_frames, 2] of the pieces as
-    placed and their ankles (``Stitched.placed_feet``)."""
+    first one's heading and ground position those of its source)."""
     first, last = _frame_spans(placements, fps)
     first, last = first - frame0, last - frame0
     J = lib.skeleton.n_joints
@@ -229,14 +245,15 @@ def _joined(lib: Library, placements: Sequence[Placement], fps: float, frame0: i
     placed = PlacedFeet(placed_pos[:, ankles], glob_q[:, ankles], dance.rotations[:, 0].copy(),
                         dance.translations[:, 0].copy())
     start, stay = contact_evidence(placed_pos, lib.roles, fps, lib.skeleton.scale(), library_standing(lib))
+    windows = np.zeros(n_frames, bool)
     if join != "cut":
         slerp = np.array([p.join != "inertialise" for p in placements[1:]], bool)
         _cross_fade(dance, lib, placements, first, last, transforms, np.flatnonzero(slerp) + 1, frame0, fps)
         # a join's root keeps a foot still only where it stands still, not where it glides
         speed = np.linalg.norm(np.gradient(placed.ankles[..., [0, 2]], axis=0), axis=-1) * fps / lib.skeleton.scale()
-        dance = _inertialise(dance, placements, seams, fps, lib, hysteresis(start, stay) & (speed < SPEED_ON),
-                             skip=slerp)
-    return dance, seams + frame0, start, stay, placed
+        dance, windows = _inertialise(dance, placements, seams, fps, lib,
+                                      hysteresis(start, stay) & (speed < SPEED_ON), skip=slerp)
+    return _Joined(dance, seams + frame0, start, stay, placed, windows)
 
 
 def _held(lib: Library, placements: Sequence[Placement], dance: Motion, contacts: np.ndarray, frame0: int,
@@ -280,15 +297,18 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
         return None  # nothing to reuse
     f0 = 0 if lo == 0 else int(first[lo])
     f1 = n_frames if hi == P - 1 else int(last[hi])
-    sub, _, start, stay, sub_feet = _joined(lib, placements[lo:hi + 1], fps, f0, f1 - f0, join)
+    redone = _joined(lib, placements[lo:hi + 1], fps, f0, f1 - f0, join)
+    sub, start, stay = redone.motion, redone.start, redone.stay
     decided = (start | ~stay).all(axis=1)
+    # a splice frame lies outside every join window, as grown, of the previous stitch and this one
+    calm = ~previous.windows[f0:f1] & ~redone.windows
 
     def splice_frame(q: int, from_end: bool) -> int | None:
         """A frame of placement q outside its seam windows (with room for the velocity
         estimates) where both feet's contact states are decided: the first, or the last."""
         p = placements[q]
         frames = np.arange(first[q] + int(np.ceil(p.blend_in * fps)) + 3, last[q] - int(np.ceil(p.blend_out * fps)) - 3)
-        hits = frames[decided[frames - f0]]
+        hits = frames[decided[frames - f0] & calm[frames - f0]]
         return int(hits[-1] if from_end else hits[0]) if len(hits) else None
 
     a = splice_frame(lo, False) if lo > 0 else 0
@@ -310,7 +330,9 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
     joined = Motion(lib.skeleton, fps, rot, trans)
     evidence = previous.evidence.copy()
     evidence[:, a:b] = np.stack([start, stay])[:, a - f0:b - f0]
-    placed = _spliced_feet(previous.placed_feet, sub_feet, a, b, f0, lib.skeleton)
+    placed = _spliced_feet(previous.placed_feet, redone.placed, a, b, f0, lib.skeleton)
+    windows = previous.windows.copy()
+    windows[a:b] = redone.windows[a - f0:b - f0]
     motion, r0, r1 = joined, a, b
     if feet:
         # per foot, the frames to clean up again: the spliced ones and every stretch held, before
@@ -341,8 +363,8 @@ def _restitch(lib: Library, placements: tuple[Placement, ...], previous: Stitche
     if b < n_frames:
         positions[b:] = _turned_points(positions[b:], *later)
     positions[r0:r1] = joint_positions(Motion(lib.skeleton, fps, motion.rotations[r0:r1], trans[r0:r1]))
-    return Stitched(motion, _frame_spans(placements, fps)[0][1:], positions, joined, evidence, placed, lib, placements,
-                    previous.settings, (f1 - f0) + (r1 - r0))
+    return Stitched(motion, _frame_spans(placements, fps)[0][1:], positions, joined, evidence, placed, windows, lib,
+                    placements, previous.settings, (f1 - f0) + (r1 - r0))
 
 
 def _rigid_between(a: Motion, fa: int, b: Motion, fb: int) -> tuple[float, np.ndarray]:
@@ -452,9 +474,9 @@ def _cross_fade(dance: Motion, lib: Library, placements: Sequence[Placement], fi
 
 
 def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarray, fps: float,
-                 lib: Library, contacts: np.ndarray, skip: np.ndarray | None = None) -> Motion:
+                 lib: Library, contacts: np.ndarray, skip: np.ndarray | None = None) -> tuple[Motion, np.ndarray]:
     """Cubic corrections at every seam but those ``skip`` [P - 1] marks (cross-faded already);
-    the heels in ``contacts`` [T, 2] must not slide."""
+    the heels in ``contacts`` [T, 2] must not slide. Also [T] bool: the frames they change."""
     n_frames = dance.n_frames
     keep = np.ones(len(seams), bool) if skip is None else ~skip
     after = np.array([p.blend_in for p in placements[1:]]) * keep
@@ -464,33 +486,37 @@ def _inertialise(dance: Motion, placements: Sequence[Placement], seams: np.ndarr
     # a pinned side keeps its own motion outside its declared window: only a free side's grows
     free_after = np.array([not p.pinned for p in placements[1:]], bool)
     free_before = np.array([not p.pinned for p in placements[:-1]], bool)
-    dance = _join(dance, seams[forward], np.round(after[forward] * fps).astype(int), lib, contacts,
-                  grows=free_after[forward])
+    windows = np.zeros(n_frames, bool)
+    dance, frames = _join(dance, seams[forward], np.round(after[forward] * fps).astype(int), lib, contacts,
+                          grows=free_after[forward])
+    windows[frames] = True
     if backward.any():
         # a window before the seam is the forward correction of the time-reversed dance
         reverse = lambda m: Motion(m.skeleton, m.fps, m.rotations[::-1].copy(), m.translations[::-1].copy())
-        dance = reverse(_join(reverse(dance), n_frames - seams[backward],
-                              np.round(before[backward] * fps).astype(int), lib, contacts[::-1], reversed_time=True,
-                              grows=free_before[backward]))
-    return dance
+        reversed_dance, frames = _join(reverse(dance), n_frames - seams[backward],
+                                       np.round(before[backward] * fps).astype(int), lib, contacts[::-1],
+                                       reversed_time=True, grows=free_before[backward])
+        dance = reverse(reversed_dance)
+        windows[n_frames - 1 - frames] = True
+    return dance, windows
 
 
 def _seam_windows(seams: np.ndarray, h: np.ndarray, n_frames: int) -> tuple[np.ndarray, ...]:
-    """Frames after each seam (h[s] of them), their seam, and the cubic Hermite basis
-    h00(u), h10(u) at u = k / h[s]."""
+    """Frames after each seam (h[s] of them), their seam, and the cubic Hermite basis h00(u) at
+    u = k / h[s]."""
     seam_of = np.repeat(np.arange(len(seams)), h)
     k = np.arange(len(seam_of)) - np.repeat(np.cumsum(h) - h, h)
     u = k / h[seam_of]
-    h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
     frames = seams[seam_of] + k
     ok = frames < n_frames
-    return frames[ok], seam_of[ok], h00[ok], h10[ok]
+    return frames[ok], seam_of[ok], (2 * u ** 3 - 3 * u ** 2 + 1)[ok]
 
 
 def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted: np.ndarray,
-          reversed_time: bool = False, grows: np.ndarray | None = None) -> Motion:
-    """Inertialise the frames after each seam over h[s] frames (see the module docstring); a heel
-    ``planted`` [T, 2] must not slide. The root shift that keeps it still carries on to the
+          reversed_time: bool = False, grows: np.ndarray | None = None) -> tuple[Motion, np.ndarray]:
+    """Inertialise the frames after each seam over h[s] frames (see the module docstring), and
+    say which frames the windows (grown where they must) cover; a heel ``planted`` [T, 2] must
+    not slide. The root shift that keeps it still carries on to the
     frames that follow in song time, also when ``dance`` runs backwards (``reversed_time``), so
     no seam moves the dance before it."""
     T, J = dance.n_frames, dance.skeleton.n_joints
@@ -498,7 +524,7 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
     keep = (seams >= 2) & (seams < T - 1) & (h >= 1)
     seams, h, grows = seams[keep], h[keep], grows[keep]
     if len(seams) == 0:
-        return dance
+        return dance, np.zeros(0, int)
     order = np.argsort(seams)
     seams, h, grows = seams[order], h[order], grows[order]
     q = lambda f: Rotation.from_quat(dance.rotations[f].reshape(-1, 4))
@@ -509,25 +535,40 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
     x0 = (q(seams).inv() * q(seams - 1) * Rotation.from_rotvec(va)).as_rotvec()
     v0 = va - vb
     gap = np.diff(np.append(seams, T))
-    # a large pose offset gets a longer window on a free side: the cubic's offset term turns a
-    # joint at most 1.5 |x0| / h a frame, kept under JOIN_TURN_SPEED (within the next seam's gap)
+    # a large pose offset gets a longer window on a free side: the cubic's offset term moves a
+    # joint at most 1.5 |x0| / h a frame, kept under JOIN_TURN_SPEED and, for how far the offset
+    # moves each joint (its pose at the seam with and without the offset), under JOIN_SPEED
+    # (within the next seam's gap)
     angle = np.linalg.norm(x0.reshape(len(seams), J, 3), axis=-1).max(axis=1)
-    longer = np.minimum(np.ceil(1.5 * angle * dance.fps / JOIN_TURN_SPEED), gap - 1).astype(int)
+    root = dance.translations[:, 0]
+    root_x0 = 2 * root[seams - 1] - root[seams - 2] - root[seams]
+    at_seam = Motion(dance.skeleton, dance.fps, dance.rotations[seams], dance.translations[seams])
+    offset_pose = dance.translations[seams].copy()
+    offset_pose[:, 0] += root_x0
+    moved = Motion(dance.skeleton, dance.fps,
+                   (q(seams) * Rotation.from_rotvec(x0)).as_quat().reshape(-1, J, 4), offset_pose)
+    reach = np.linalg.norm(joint_positions(moved) - joint_positions(at_seam), axis=-1).max(axis=1)
+    longer = np.maximum(1.5 * angle * dance.fps / JOIN_TURN_SPEED,
+                        1.5 * reach * dance.fps / (JOIN_SPEED * dance.skeleton.scale()))
+    longer = np.minimum(np.ceil(longer), gap - 1).astype(int)
+    declared = h
     h = np.where(grows, np.maximum(h, longer), h)
-    frames, seam_of, h00, h10 = _seam_windows(seams, h, T)
+    frames, seam_of, h00 = _seam_windows(seams, h, T)
     ok = (frames - seams[seam_of]) < gap[seam_of]
-    frames, seam_of, h00, h10 = frames[ok], seam_of[ok], h00[ok], h10[ok]
+    frames, seam_of, h00 = frames[ok], seam_of[ok], h00[ok]
+    # the velocity term decays over the declared window whatever the offset's: carried on for a
+    # grown window, the leaving side's velocity would wind a joint far round
+    hs = declared[seam_of].astype(float)
+    u = (frames - seams[seam_of]) / hs
+    hv = np.where(u < 1, hs * (u ** 3 - 2 * u ** 2 + u), 0.0)
     x0, v0 = x0.reshape(len(seams), J, 3), v0.reshape(len(seams), J, 3)
-    hs = h[seam_of].astype(float)
-    offset = h00[:, None, None] * x0[seam_of] + (hs * h10)[:, None, None] * v0[seam_of]
+    offset = h00[:, None, None] * x0[seam_of] + hv[:, None, None] * v0[seam_of]
     rotations = dance.rotations.copy()
     rotations[frames] = (Rotation.from_quat(rotations[frames].reshape(-1, 4))
                          * Rotation.from_rotvec(offset.reshape(-1, 3))).as_quat().reshape(-1, J, 4)
     translations = dance.translations.copy()
-    root = translations[:, 0]
-    root_x0 = 2 * root[seams - 1] - root[seams - 2] - root[seams]
     root_v0 = (root[seams - 1] - root[seams - 2]) - (root[seams + 1] - root[seams])
-    translations[frames, 0] += h00[:, None] * root_x0[seam_of] + (hs * h10)[:, None] * root_v0[seam_of]
+    translations[frames, 0] += h00[:, None] * root_x0[seam_of] + hv[:, None] * root_v0[seam_of]
 
     feet = [lib.roles[k] for k in ("left_foot", "right_foot", "left_toe", "right_toe")]
     # only the window frames changed: the feet are measured there alone
@@ -551,4 +592,4 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
     fix = np.zeros((T, 3))
     fix[window] = np.where(planted[window, lowest][:, None], -drift[rows, lowest], 0.0)
     translations[:, 0] += np.cumsum(fix[::-1], axis=0)[::-1] if reversed_time else np.cumsum(fix, axis=0)
-    return Motion(dance.skeleton, dance.fps, rotations, translations)
+    return Motion(dance.skeleton, dance.fps, rotations, translations), window

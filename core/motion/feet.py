@@ -14,7 +14,7 @@ from the frame it lands on (the contact's flattest frame, heel and toe lowest):
 the joins' drift is taken out, while the dancer's own glide or pivot is kept
 (steps faster than GLIDE_SPEED are followed, slower than PLANT_SPEED held still,
 ``glide_weights``, a foot held no farther than HOLD_REACH from its creeping source);
-the foot's height is the placed foot's own. The ankle gets
+it rises and sinks as the placed foot does. The ankle gets
 there by two-bone IK of hip, knee and ankle (the knee stays on the side of the
 leg it bends to, ``knee_directions``; the reach is clamped so the knee never
 snaps straight), the foot's world orientation turns as the placed foot's does.
@@ -221,10 +221,10 @@ def glide_weights(speed: np.ndarray) -> np.ndarray:
 
 def _reference_path(positions: np.ndarray | None, orientations: np.ndarray | None, seams: np.ndarray,
                     T: int, fps: float, scale: float) -> tuple[np.ndarray, np.ndarray, Rotation]:
-    """A held foot's reference: the placed ankle's path [T, 3], the same with its steps weighted
-    by ``glide_weights`` [T, 3], and its world orientation [T], each continued across the seams
-    (the step into a new piece is a cut, not a motion of the foot); heights are the placed
-    foot's own. Without positions a foot standing still."""
+    """A held foot's reference: the placed ankle's path [T, 3], the same with its horizontal
+    steps weighted by ``glide_weights`` [T, 3], and its world orientation [T], each continued
+    across the seams (the step into a new piece is a cut, not a motion of the foot); heights
+    are the placed foot's own. Without positions a foot standing still."""
     if positions is None:
         return np.zeros((T, 3)), np.zeros((T, 3)), Rotation.identity(T)
     steps = np.diff(positions, axis=0)
@@ -310,8 +310,6 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         held = (gliding - gliding[landed]) - (path - path[landed])
         held *= np.minimum(1.0, HOLD_REACH * scale / np.maximum(np.linalg.norm(held, axis=1), 1e-300))[:, None]
         shift = pos[landed, ankle] + path - path[landed] + held - pos[:, ankle]
-        if placed is not None:
-            shift[:, 1] = path[:, 1] - pos[:, ankle, 1]
         own = Rotation.from_quat(glob_q[:, ankle])
         turn = (turns * turns[landed].inv() * own[landed] * own.inv()).as_rotvec()
         shift, free = _faded(np.where(on[:, None], shift, 0.0), on, motion.fps)
