@@ -10,12 +10,13 @@ Join policy ``"inertialise"`` (the default): at each seam one side is corrected
 over its blend window (``Placement.blend_in`` of the later placement, or
 ``blend_out`` of the earlier one when only the later is pinned): the offset
 that makes it continue the other side at that side's velocity, and the velocity
-difference, decay to zero along a cubic Hermite curve (h00 x0 + h10 v0), for every
-joint rotation and the root position, so poses and their rates are continuous across
-the seam. On an unpinned side the offset's window grows, up to the next seam, until the
+difference, decay to zero (the offset along the cubic Hermite h00; the velocity turns
+into the arriving side's within VELOCITY_TIME, and what it carried meanwhile is paid
+back along h00), for every joint rotation and the root position, so poses and their
+rates are continuous across the seam. On an unpinned side the offset's window grows, up to the next seam, until the
 offset term turns no joint faster than JOIN_TURN_SPEED and moves none faster than
 JOIN_SPEED: a large pose difference is joined over a longer time rather than swung
-through in 0.3 s (the velocity term keeps the declared window). A window before a seam
+through in 0.3 s. A window before a seam
 is the same correction run backwards in time. Blending moves the legs, so inside the windows the root is
 then corrected to keep a planted foot where it stands (no sliding) and the
 lowest foot point at the height it had before blending (no floating or sinking).
@@ -49,6 +50,7 @@ from .plan import Placement, Plan
 TRANSITION = 0.3
 JOIN_TURN_SPEED = 4.0  # rad/s: the fastest a join's correction turns a joint
 JOIN_SPEED = 0.5  # scales per second: the fastest a join's correction moves a joint
+VELOCITY_TIME = 0.05  # s: a join turns the leaving side's velocity into the arriving side's
 STANDING_FRAMES = 20_000  # library frames a library's standing foot heights are measured on
 JOINS = ("inertialise", "cut")
 
@@ -551,16 +553,17 @@ def _join(dance: Motion, seams: np.ndarray, h: np.ndarray, lib: Library, planted
     longer = np.maximum(1.5 * angle * dance.fps / JOIN_TURN_SPEED,
                         1.5 * reach * dance.fps / (JOIN_SPEED * dance.skeleton.scale()))
     longer = np.minimum(np.ceil(longer), gap - 1).astype(int)
-    declared = h
     h = np.where(grows, np.maximum(h, longer), h)
     frames, seam_of, h00 = _seam_windows(seams, h, T)
     ok = (frames - seams[seam_of]) < gap[seam_of]
     frames, seam_of, h00 = frames[ok], seam_of[ok], h00[ok]
-    # the velocity term decays over the declared window whatever the offset's: carried on for a
-    # grown window, the leaving side's velocity would wind a joint far round
-    hs = declared[seam_of].astype(float)
-    u = (frames - seams[seam_of]) / hs
-    hv = np.where(u < 1, hs * (u ** 3 - 2 * u ** 2 + u), 0.0)
+    # the velocity term, tau (1 - exp(-k / tau)) h00: the leaving side's velocity at the seam,
+    # turned into the arriving side's within tau = VELOCITY_TIME, and what it carried in that
+    # time (tau times the difference) paid back along the offset's curve. Hermite's h10 would
+    # carry on over the whole window and pay back a third of the velocity difference a frame,
+    # faster than either side moves.
+    tau = max(VELOCITY_TIME * dance.fps, 1e-9)
+    hv = tau * (1 - np.exp(-(frames - seams[seam_of]) / tau)) * h00
     x0, v0 = x0.reshape(len(seams), J, 3), v0.reshape(len(seams), J, 3)
     offset = h00[:, None, None] * x0[seam_of] + hv[:, None, None] * v0[seam_of]
     rotations = dance.rotations.copy()

@@ -259,6 +259,46 @@ def _faded(held: np.ndarray, on: np.ndarray, fps: float) -> tuple[np.ndarray, np
     return out, (w_after <= 0) & (w_before <= 0) & ~on
 
 
+def _corrections(motion: Motion, glob_q: np.ndarray, pos: np.ndarray, ankle: int, toe: int, on: np.ndarray,
+                 editable: np.ndarray, reference: tuple[np.ndarray, np.ndarray] | None, seams: np.ndarray,
+                 cut: tuple[bool, bool]) -> tuple[np.ndarray, np.ndarray]:
+    """One foot's corrections [T, 3] of the ankle's position and of the foot's world orientation
+    (a rotation vector) over its contacts ``on`` [T], following ``reference`` (the placed
+    ankle's positions [T, 3] and orientations [T, 4]; None: standing still); zero where
+    ``editable`` [T] is false."""
+    T = motion.n_frames
+    scale = motion.skeleton.scale()
+    # each contact holds the foot as it is at the contact's flattest frame (heel and toe
+    # lowest); heights within a billionth of the skeleton of the lowest are ties, the first
+    # taken: a turned or moved copy of the dance then holds the same frames
+    edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
+    begin, end = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    flatness = pos[:, ankle, 1] + pos[:, toe, 1]
+    flat = np.array([a + int(np.argmax(flatness[a:b] <= flatness[a:b].min() + 1e-9 * scale))
+                     for a, b in zip(begin, end)])
+    landed = np.zeros(T, int)
+    landed[begin] = flat
+    landed = np.maximum.accumulate(np.where(np.isin(np.arange(T), begin), landed, 0))
+    path, gliding, turns = _reference_path(*(reference or (None, None)), seams, T, motion.fps, scale)
+    # in contact the foot moves as its reference does from the landing on: the joins' drift is
+    # taken out, the dancer's own glide or pivot kept, a creep held up to HOLD_REACH
+    held = (gliding - gliding[landed]) - (path - path[landed])
+    held *= np.minimum(1.0, HOLD_REACH * scale / np.maximum(np.linalg.norm(held, axis=1), 1e-300))[:, None]
+    shift = pos[landed, ankle] + path - path[landed] + held - pos[:, ankle]
+    own = Rotation.from_quat(glob_q[:, ankle])
+    turn = (turns * turns[landed].inv() * own[landed] * own.inv()).as_rotvec()
+    shift, free = _faded(np.where(on[:, None], shift, 0.0), on, motion.fps)
+    turn, _ = _faded(np.where(on[:, None], turn, 0.0), on, motion.fps)
+    free = free | ~editable
+    # neither correction changes faster than CORRECTION_SPEED (the toe's, for the turn):
+    # entering, leaving or losing a hold (a pinned span) never snaps the foot
+    step = CORRECTION_SPEED * scale / motion.fps
+    foot_length = max(float(np.linalg.norm(motion.skeleton.offsets[toe])), 1e-6 * scale)
+    shift = rate_limited(np.where(free[:, None], 0.0, shift), free, step, cut)
+    turn = rate_limited(np.where(free[:, None], 0.0, turn), free, step / foot_length, cut)
+    return shift, turn
+
+
 def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int],
                       editable: np.ndarray | None = None, cut: tuple[bool, bool] = (False, False),
                       placed: tuple[np.ndarray, np.ndarray] | None = None, seams: np.ndarray = (),
@@ -282,47 +322,30 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
     rotations = motion.rotations.copy()
     glob_q, pos = forward_kinematics(motion)
     scale = motion.skeleton.scale()
-    step = CORRECTION_SPEED * scale / motion.fps
     knees = knee_directions(motion, roles) if knees is None else knees
+    editable = np.ones(T, bool) if editable is None else np.asarray(editable, bool)
     for side, (hip, knee, ankle) in enumerate(chains):
-        on = contacts[:, side]
-        if editable is not None:
-            on = on & editable
-        if not on.any():
-            continue
         toe = roles[f"{SIDES[side]}_toe"]
-        # each contact holds the foot as it is at the contact's flattest frame (heel and toe
-        # lowest); heights within a billionth of the skeleton of the lowest are ties, the first
-        # taken: a turned or moved copy of the dance then holds the same frames
-        edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
-        begin, end = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        flatness = pos[:, ankle, 1] + pos[:, toe, 1]
-        flat = np.array([a + int(np.argmax(flatness[a:b] <= flatness[a:b].min() + 1e-9 * scale))
-                         for a, b in zip(begin, end)])
-        landed = np.zeros(T, int)
-        landed[begin] = flat
-        landed = np.maximum.accumulate(np.where(np.isin(np.arange(T), begin), landed, 0))
-        path, gliding, turns = _reference_path(None if placed is None else placed[0][:, side],
-                                               None if placed is None else placed[1][:, side], seams, T,
-                                               motion.fps, scale)
-        # in contact the foot moves as its reference does from the landing on: the joins' drift
-        # is taken out, the dancer's own glide or pivot kept, a creep held up to HOLD_REACH
-        held = (gliding - gliding[landed]) - (path - path[landed])
-        held *= np.minimum(1.0, HOLD_REACH * scale / np.maximum(np.linalg.norm(held, axis=1), 1e-300))[:, None]
-        shift = pos[landed, ankle] + path - path[landed] + held - pos[:, ankle]
-        own = Rotation.from_quat(glob_q[:, ankle])
-        turn = (turns * turns[landed].inv() * own[landed] * own.inv()).as_rotvec()
-        shift, free = _faded(np.where(on[:, None], shift, 0.0), on, motion.fps)
-        turn, _ = _faded(np.where(on[:, None], turn, 0.0), on, motion.fps)
-        if editable is not None:
-            free = free | ~editable
-        # neither correction changes faster than a contact's own speed limit (the toe's for the
-        # turn): entering, leaving or losing a hold (a pinned span) never snaps the foot
-        foot_length = max(float(np.linalg.norm(motion.skeleton.offsets[toe])), 1e-6 * scale)
-        shift = rate_limited(np.where(free[:, None], 0.0, shift), free, step, cut)
-        turn = rate_limited(np.where(free[:, None], 0.0, turn), free, step / foot_length, cut)
-        # a frame whose foot is where it is held is left exactly as it is
-        sel = np.flatnonzero((np.abs(shift).max(axis=1) >= 1e-9) | (np.abs(turn).max(axis=1) >= 1e-9))
+        on = contacts[:, side] & editable
+        if on.any():
+            reference = None if placed is None else (placed[0][:, side], placed[1][:, side])
+            shift, turn = _corrections(motion, glob_q, pos, ankle, toe, on, editable, reference, seams, cut)
+        else:
+            shift, turn = np.zeros((T, 3)), np.zeros((T, 3))
+        moved = (np.abs(shift).max(axis=1) >= 1e-9) | (np.abs(turn).max(axis=1) >= 1e-9)
+        # a knee bent backwards is bent forwards instead, by as much (mirrored about the leg's
+        # straight line: continuous where the leg passes straight), wherever it may be edited
+        forward = None
+        if knees is not None:
+            line = pos[:, ankle] - pos[:, hip]
+            line /= np.maximum(np.linalg.norm(line, axis=1, keepdims=True), 1e-12)
+            forward = quat_rotate(glob_q[:, hip], np.broadcast_to(knees[side], (T, 3)))
+            forward -= (forward * line).sum(1, keepdims=True) * line
+            forward /= np.maximum(np.linalg.norm(forward, axis=1, keepdims=True), 1e-12)
+            backward = ((_across(pos[:, hip], pos[:, knee], pos[:, ankle]) * forward).sum(1) < -1e-9 * scale) & editable
+            moved |= backward
+        # a frame whose foot is where it is held and whose knee bends forwards is left exactly as it is
+        sel = np.flatnonzero(moved)
         if not len(sel):
             continue
         H, K, A = pos[sel, hip], pos[sel, knee], pos[sel, ankle]
@@ -334,15 +357,14 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         d = np.clip(np.linalg.norm(to, axis=1), np.abs(l1 - l2) + 1e-6,
                     np.maximum(MAX_REACH * (l1 + l2), d_now))  # no knee pops; a straight leg stays as it was
         u = to / np.maximum(np.linalg.norm(to, axis=1, keepdims=True), 1e-12)
-        # the knee stays on the side of the leg it is on (off the hip-ankle line, carried over to
-        # the hip-target line); a leg too straight to say which side that is bends the way its
-        # knees bend (knee_directions), so the knee's plane does not flip where the IK bends it
+        # the knee stays on the side of the leg it bends to (off the hip-ankle line, carried over
+        # to the hip-target line); a leg too straight to say which side that is bends the way
+        # its knees bend (knee_directions), the more the larger the correction
         bend = _across(H, K, A)
-        if knees is not None:
-            u_now = (A - H) / np.maximum(d_now[:, None], 1e-12)
-            hint = quat_rotate(glob_q[sel, hip], np.broadcast_to(knees[side], (len(sel), 3)))
-            hint = hint - (hint * u_now).sum(1, keepdims=True) * u_now
-            bend = bend + KNEE_BENT * l1[:, None] * hint / np.maximum(np.linalg.norm(hint, axis=1, keepdims=True), 1e-12)
+        if forward is not None:
+            ahead = forward[sel]
+            bend -= 2 * np.minimum((bend * ahead).sum(1, keepdims=True), 0.0) * ahead
+            bend += np.minimum(KNEE_BENT * l1, np.linalg.norm(shift[sel], axis=1))[:, None] * ahead
         bend = bend - (bend * u).sum(1, keepdims=True) * u
         bend /= np.maximum(np.linalg.norm(bend, axis=1, keepdims=True), 1e-12)
         cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2 * l1 * d), -1, 1)
