@@ -16,8 +16,9 @@ the joins' drift is taken out, while the dancer's own glide or pivot is kept
 ``glide_weights``, a foot held no farther than HOLD_REACH from its creeping source);
 it rises and sinks as the placed foot does. The ankle gets
 there by two-bone IK of hip, knee and ankle (the knee stays on the side of the
-leg it bends to, ``knee_directions``; the reach is clamped so the knee never
-snaps straight), the foot's world orientation turns as the placed foot's does.
+leg it bends to, ``knee_directions``, and a knee bent backwards is bent forwards;
+a hold stretches the leg by at most REACH_GAIN, never past MAX_REACH, so the knee
+never snaps straight), the foot's world orientation turns as the placed foot's does.
 Between contacts the correction passes from one contact's to the next, and it
 fades in and out within FADE (``_fade_weights``); it changes by at most
 CORRECTION_SPEED from one frame to the next (``rate_limited``, the turn at the
@@ -42,6 +43,7 @@ PLANT_SPEED, GLIDE_SPEED = 0.3, 0.8  # scales per second: ``glide_weights``
 HOLD_REACH = 0.1  # scales: the farthest a held foot stays behind its slowly creeping source
 FADE = 0.15  # s: the longest a held foot's correction takes to fade in or out
 MAX_REACH = 0.999  # of the leg's length
+REACH_GAIN = 0.05  # of the leg's length: the most a hold stretches a leg
 KNEE_BENT = 0.2  # of the thigh's length: a knee this far off the hip-ankle line says where it bends
 SIDES = ("left", "right")
 log = logging.getLogger("choreo")
@@ -354,8 +356,11 @@ def hold_planted_feet(motion: Motion, contacts: np.ndarray, roles: dict[str, int
         l2 = np.linalg.norm(A - K, axis=1)
         to = target - H
         d_now = np.linalg.norm(A - H, axis=1)
+        # the held leg stretches at most REACH_GAIN of its length further than the leg as it is
+        # (never past MAX_REACH, unless it is already): a held point out of reach lets the foot
+        # slide, where pulling the leg straight would snap the knee when it comes back in reach
         d = np.clip(np.linalg.norm(to, axis=1), np.abs(l1 - l2) + 1e-6,
-                    np.maximum(MAX_REACH * (l1 + l2), d_now))  # no knee pops; a straight leg stays as it was
+                    np.minimum(np.maximum(MAX_REACH * (l1 + l2), d_now), d_now + REACH_GAIN * (l1 + l2)))
         u = to / np.maximum(np.linalg.norm(to, axis=1, keepdims=True), 1e-12)
         # the knee stays on the side of the leg it bends to (off the hip-ankle line, carried over
         # to the hip-target line); a leg too straight to say which side that is bends the way
