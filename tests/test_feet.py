@@ -311,3 +311,39 @@ def test_a_held_leg_keeps_its_knee_bent_forward_through_a_straightening(demo_lib
         forward = quat_rotate(glob_q[:, hip], np.broadcast_to(knees[side], (90, 3)))
         assert ((across * forward).sum(1) > 0).all()  # on the side the knee bends to, every frame
         assert np.abs(pos[:, ankle] - pos[0, ankle]).max() < 0.2 * demo_library.skeleton.scale()
+
+
+@pytest.mark.parametrize("method", ["authoring", "similarity", "random", "features",
+                                    pytest.param("two-level", marks=pytest.mark.xfail(
+                                        strict=True, reason="its cross-fades carry a held foot far from where "
+                                        "it lands; the clean-up raises the largest step from about 1.1 to 1.5"))])
+def test_on_real_captures_the_clean_up_adds_no_snap_and_skates_less_than_the_library(shared_bvh_dir, tmp_path,
+                                                                                     method):
+    """Every method with two pins on the Perfume captures (each with a click track as its music):
+    with the clean-up the dance's largest joint step between seams is no larger than without it
+    (or than 1.1 times the sources'), and its feet skate less than the library's own dances and
+    the source frames it plays."""
+    import soundfile as sf
+    from conftest import SR, click_track
+    from core.library import build_library
+    from core.methods import METHODS
+    from core.project import Project
+    from core.quality import dance_report
+    from core.stitch import assemble
+    if METHODS[method].unavailable():
+        pytest.skip(METHODS[method].unavailable())
+    for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
+        (tmp_path / f.name).symlink_to(f)
+        sf.write(str(tmp_path / f"{f.stem}.wav"), click_track(bpm=128, seconds=33.0), SR)
+    song = tmp_path / "song" / "song.wav"
+    song.parent.mkdir()
+    sf.write(str(song), click_track(bpm=124, seconds=30.0), SR)
+    p = Project(song_path=str(song), method=method, method_parameters={"two-level": {"epochs": 2,
+                                                                                   "autoencoder_epochs": 4}})
+    lib = p.library = build_library(tmp_path)
+    p.pins = {3: lib.segments[5].id, 8: lib.segments[30].id}
+    plan = p.generate()
+    reports = {feet: dance_report(lib, plan, *assemble(lib, plan, feet=feet), p.song.grid.beats) for feet in (True, False)}
+    held = reports[True]
+    assert held["largest_step_ratio"] <= max(reports[False]["largest_step_ratio"], 1.1) + 1e-6
+    assert held["foot_skating"] <= min(held["foot_skating_library"], held["foot_skating_sources"])
