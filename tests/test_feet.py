@@ -125,20 +125,14 @@ def test_a_hold_that_a_pinned_span_ends_early_lets_the_foot_go_at_a_contacts_spe
     assert np.abs(held[:20, ankle] - held[0, ankle]).max() < 1e-6 * motion.skeleton.scale()  # held before
 
 
-@pytest.mark.parametrize("method", ["authoring", "similarity", "random", "features", "two-level"])
-def test_on_real_captures_the_clean_up_moves_no_foot_faster_than_a_contact_near_a_seam(shared_bvh_dir, tmp_path,
-                                                                                        method):
-    """Every method with two pins on the Perfume captures (each with a click track as its music):
-    near any seam, the clean-up adds at most a contact's speed limit to a heel's step from one
-    frame to the next (a hold that ended in one frame once made the heels jump 37-54 cm)."""
+def perfume_dance(shared_bvh_dir, tmp_path, method: str):
+    """The Perfume captures (each with a 128 bpm click track as its music) as a library, and the
+    plan ``method`` makes for a 124 bpm click track with bars 3 and 8 pinned."""
     import soundfile as sf
     from conftest import SR, click_track
     from core.library import build_library
     from core.methods import METHODS
-    from core.motion.feet import CORRECTION_SPEED
     from core.project import Project
-    from core.quality import near_seams
-    from core.stitch import TRANSITION, assemble
     if METHODS[method].unavailable():
         pytest.skip(METHODS[method].unavailable())
     for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
@@ -151,7 +145,19 @@ def test_on_real_captures_the_clean_up_moves_no_foot_faster_than_a_contact_near_
                                                                                    "autoencoder_epochs": 4}})
     lib = p.library = build_library(tmp_path)
     p.pins = {3: lib.segments[5].id, 8: lib.segments[30].id}
-    plan = p.generate()
+    return lib, p.generate(), p
+
+
+@pytest.mark.parametrize("method", ["authoring", "similarity", "random", "features", "two-level"])
+def test_on_real_captures_the_clean_up_moves_no_foot_faster_than_a_contact_near_a_seam(shared_bvh_dir, tmp_path,
+                                                                                        method):
+    """Every method with two pins on the Perfume captures (each with a click track as its music):
+    near any seam, the clean-up adds at most a contact's speed limit to a heel's step from one
+    frame to the next (a hold that ended in one frame once made the heels jump 37-54 cm)."""
+    from core.motion.feet import CORRECTION_SPEED
+    from core.quality import near_seams
+    from core.stitch import TRANSITION, assemble
+    lib, plan, _ = perfume_dance(shared_bvh_dir, tmp_path, method)
     heels = [lib.roles["left_foot"], lib.roles["right_foot"]]
     steps = {}
     for feet in (True, False):
@@ -323,26 +329,9 @@ def test_on_real_captures_the_clean_up_adds_no_snap_and_skates_less_than_the_lib
     with the clean-up the dance's largest joint step between seams is no larger than without it
     (or than 1.1 times the sources'), and its feet skate less than the library's own dances and
     the source frames it plays."""
-    import soundfile as sf
-    from conftest import SR, click_track
-    from core.library import build_library
-    from core.methods import METHODS
-    from core.project import Project
     from core.quality import dance_report
     from core.stitch import assemble
-    if METHODS[method].unavailable():
-        pytest.skip(METHODS[method].unavailable())
-    for f in sorted((shared_bvh_dir / "perfume").glob("*.bvh")):
-        (tmp_path / f.name).symlink_to(f)
-        sf.write(str(tmp_path / f"{f.stem}.wav"), click_track(bpm=128, seconds=33.0), SR)
-    song = tmp_path / "song" / "song.wav"
-    song.parent.mkdir()
-    sf.write(str(song), click_track(bpm=124, seconds=30.0), SR)
-    p = Project(song_path=str(song), method=method, method_parameters={"two-level": {"epochs": 2,
-                                                                                   "autoencoder_epochs": 4}})
-    lib = p.library = build_library(tmp_path)
-    p.pins = {3: lib.segments[5].id, 8: lib.segments[30].id}
-    plan = p.generate()
+    lib, plan, p = perfume_dance(shared_bvh_dir, tmp_path, method)
     reports = {feet: dance_report(lib, plan, *assemble(lib, plan, feet=feet), p.song.grid.beats) for feet in (True, False)}
     held = reports[True]
     assert held["largest_step_ratio"] <= max(reports[False]["largest_step_ratio"], 1.1) + 1e-6
