@@ -182,6 +182,9 @@ class MainWindow(QMainWindow):
         self.search_action = self._action(c, "&Search", self.search, "S")
         self._action(c, "S&et", self.set_selected, "Return")
         self.generate_action = self._action(c, "&Generate", self.generate, "G")
+        self._action(c, "&Fewer candidates", lambda: self.change_count(-1), "-", "Fewer candidates per round")
+        more = self._action(c, "&More candidates", lambda: self.change_count(+1), "+", "More candidates per round")
+        more.setShortcuts([QKeySequence("+"), QKeySequence("=")])  # + without Shift too
         p = bar.addMenu("&Play")
         self.play_action = self._action(p, "&Play/Pause", self.play_pause, "Space")
         self._action(p, "&Stop", self.stop, "Ctrl+.")

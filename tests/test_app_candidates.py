@@ -77,3 +77,28 @@ def test_while_a_round_is_looked_at_its_candidates_distances_are_made_for_the_ne
     lib = w.project.library
     shown = [lib.index(c.segment_id) for c in w.grid.cells]
     qtbot.waitUntil(lambda: all(m in lib._shape_rows for m in shown), timeout=5000)
+
+
+def test_the_minus_and_plus_keys_change_the_candidates_per_round_within_four_to_eight(window, qtbot):
+    """The keys do what the buttons do, from the timeline, without an undo step; a minus typed
+    into an editor stays there."""
+    w = window
+    click_bar(qtbot, w, 2)
+    start = w.project.count
+    qtbot.keyClick(w.focusWidget(), Qt.Key_Minus)
+    assert w.project.count == max(start - 1, 4)
+    for _ in range(6):
+        qtbot.keyClick(w.focusWidget(), Qt.Key_Plus)
+    assert w.project.count == 8
+    qtbot.keyClick(w.focusWidget(), Qt.Key_Equal)  # + without Shift: still at most eight
+    assert w.project.count == 8 and w.undo.count() == 0
+    for _ in range(6):
+        qtbot.keyClick(w.focusWidget(), Qt.Key_Minus)
+    assert w.project.count == 4
+    w.search()
+    qtbot.waitUntil(lambda: len(w.grid.cells) == 4, timeout=30000)
+    box = w.inspector.meter
+    box.setFocus()
+    before = w.project.count
+    qtbot.keyClick(box.lineEdit(), Qt.Key_Minus)  # typed into the editor, not a shortcut
+    assert w.project.count == before
