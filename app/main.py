@@ -64,6 +64,15 @@ def recover(project, parent):
     return recovered
 
 
+def studio_window(file: str | None):
+    """The studio's window on ``file`` (a song or a project; None: the demo), with the work an
+    earlier session lost offered back (``recover``): a recovered document is a modified one."""
+    from .window import MainWindow
+    opened = make_project(file)
+    project = recover(opened, None)
+    return MainWindow(project, modified=project is not opened)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="choreo-studio", description="The Choreo Studio desktop application.")
     parser.add_argument("file", nargs="?", help="a song or a .choreo project (default: the built-in demo)")
@@ -74,14 +83,12 @@ def main(argv: list[str] | None = None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Choreo Studio")
     from core.errors import ChoreoError
-    from .window import MainWindow
     try:
-        project = recover(make_project(args.file), None)
+        window = studio_window(args.file)
     except ChoreoError as exc:
         QMessageBox.critical(None, "Choreo Studio", str(exc))
         print(f"choreo-studio: error: {exc}", file=sys.stderr)
         return 1
-    window = MainWindow(project)
     window.show()
     code = app.exec()
     from PySide6.QtCore import QThreadPool

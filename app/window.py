@@ -70,11 +70,15 @@ def time_readout(t: float, grid) -> str:
 
 
 class MainWindow(QMainWindow):
-    def __init__(self, project: Project) -> None:
+    def __init__(self, project: Project, modified: bool = False) -> None:
+        """``modified``: the document holds changes its file does not (recovered from an autosave)."""
         super().__init__()
         self.project = project
         self.undo = QUndoStack(self)
         self.undo.setUndoLimit(UNDO_LIMIT)
+        if modified:
+            self.undo.resetClean()  # modified until saved, with nothing to undo
+        self.autosaves: set[Path] = set()  # every autosave this window wrote (a Save As renames it)
         self.player = Player()
         self.selected_bar: int | None = None
         self.previewing: str | None = None  # the candidate shown large in the viewport
@@ -835,7 +839,7 @@ class MainWindow(QMainWindow):
             self.error(f"could not save: {exc}")
             return False
         self.undo.setClean()
-        autosave_path(self.project).unlink(missing_ok=True)
+        self.remove_autosaves()
         self.status(f"Saved {self.project.path}")
         self._remember(self.project.path)
         self.update_title()
@@ -855,10 +859,17 @@ class MainWindow(QMainWindow):
         saved_path = self.project.path
         try:
             self.project.save(path)
+            self.autosaves.add(path)
         except (ChoreoError, OSError):
             pass
         finally:
             self.project.path = saved_path
+
+    def remove_autosaves(self) -> None:
+        """The document is saved or closed cleanly: no autosave of it, under any of its names, is left."""
+        for path in self.autosaves | {autosave_path(self.project)}:
+            path.unlink(missing_ok=True)
+        self.autosaves.clear()
 
     def export_bvh(self, path: str | None = None) -> None:
         from core.motion.bvh import write_bvh
@@ -919,5 +930,5 @@ class MainWindow(QMainWindow):
         self.autosave_timer.stop()
         self.project.unsubscribe(self.on_project_changed)
         self.player.stop()
-        autosave_path(self.project).unlink(missing_ok=True)
+        self.remove_autosaves()
         event.accept()

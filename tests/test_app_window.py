@@ -778,3 +778,88 @@ def test_neither_the_studio_nor_the_command_line_reads_a_private_field_of_the_pr
     assert main(["generate", song, "--out", str(tmp_path / "d.bvh"), "--pin", f"1={demo_library.segments[4].id}"]) == 0
     assert main(["search", song, "--bar", "1"]) == 0
     assert touched == []
+
+
+SESSION = """
+import os, signal, sys
+from PySide6.QtCore import QTimer, Qt
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QApplication
+app = QApplication(sys.argv[:1])
+from app.main import studio_window
+w = studio_window(sys.argv[1])
+w.show()
+w.activateWindow()
+def edit():
+    if not (w.ready and w.isActiveWindow()):
+        return QTimer.singleShot(100, edit)
+    from PySide6.QtCore import QPoint
+    x = int(w.timeline.x_of(w.project.song.grid.bars[2].mean()))
+    QTest.mouseClick(w.timeline, Qt.LeftButton, pos=QPoint(x, w.timeline.height() // 2))  # bar 2
+    QTest.keyClick(w.timeline, Qt.Key_K)  # pin its move
+    w.autosave()
+    if sys.argv[2] == "kill":
+        os.kill(os.getpid(), signal.SIGKILL)
+    w.project.path = sys.argv[3]
+    w.save()
+    w.close()
+    app.quit()
+QTimer.singleShot(100, edit)
+sys.exit(app.exec())
+"""
+
+
+def run_session(song, how: str, project: str = "") -> int:
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-c", SESSION, str(song), how, project], timeout=240).returncode
+
+
+def test_work_recovered_after_a_killed_session_is_modified_until_saved(qtbot, tmp_path, demo_song_path):
+    """A real studio process pins a bar, autosaves and is killed; the next session recovers the
+    pin, shows the document as modified and asks before quitting; the autosave stays till then."""
+    import shutil
+    import signal
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication, QMessageBox
+    from app.main import studio_window
+    from app.window import autosave_path
+    from core.project import Project
+    song = tmp_path / "song.wav"
+    shutil.copy(demo_song_path, song)
+    assert run_session(song, "kill") == -signal.SIGKILL
+    saved = autosave_path(Project(song_path=str(song)))
+    assert saved.is_file()
+
+    def answer(button):
+        box = QApplication.activeModalWidget()
+        if isinstance(box, QMessageBox):
+            qtbot.mouseClick(box.button(button), Qt.LeftButton)
+        else:
+            QTimer.singleShot(50, lambda: answer(button))
+    QTimer.singleShot(50, lambda: answer(QMessageBox.Yes))
+    w = studio_window(str(song))
+    qtbot.addWidget(w, before_close_func=lambda w: w.undo.setClean())
+    w.show()
+    qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    assert len(w.project.pins) == 1 and w.windowTitle().endswith(" *")
+    QTimer.singleShot(50, lambda: answer(QMessageBox.Cancel))
+    qtbot.keyClick(w, Qt.Key_Q, Qt.ControlModifier)
+    assert w.isVisible() and saved.is_file()  # asked, and the answer kept both
+
+
+def test_a_song_saved_as_a_project_and_closed_leaves_no_autosave_to_offer(qtbot, tmp_path, demo_song_path):
+    """Edit a song, autosave, Save As a project and quit (a real process): opening the song
+    again asks nothing, as no autosave under the song's name or the project's is left."""
+    import shutil
+    from app.main import make_project, recover
+    from app.window import autosave_path
+    from core.project import Project
+    song = tmp_path / "song.wav"
+    shutil.copy(demo_song_path, song)
+    project = tmp_path / "dance.choreo"
+    assert run_session(song, "save", str(project)) == 0
+    assert project.is_file() and len(Project.load(project).pins) == 1
+    opened = make_project(str(song))
+    assert not autosave_path(opened).exists() and not autosave_path(Project.load(project)).exists()
+    assert recover(opened, None) is opened
