@@ -335,9 +335,11 @@ class MainWindow(QMainWindow):
         if event == "plan":
             self.show_dance()
         elif event in ("grid", "parameters", "library"):
-            # candidates were found on the old grid, method, filter or library
+            # candidates were found on the old grid, method, filter or library: no bar is
+            # selected any more, in every panel
             self.candidates_of.clear()
             self.grid.clear()
+            self.selected_bar = None
             try:
                 self.show_song()
             except ChoreoError as exc:

@@ -599,7 +599,8 @@ def set_grid(project: Project, beats_per_bar: int | None = None, first_downbeat:
              tempo_factor: float | None = None) -> SetField:
     values = {k: v for k, v in (("beats_per_bar", beats_per_bar), ("first_downbeat", first_downbeat),
                                 ("tempo_factor", tempo_factor)) if v is not None}
-    return SetField(values, "grid", "Correct the beat grid")
+    # feedback rounds were on the old bars: every bar's next search is its first again
+    return SetField({**values, "feedback": {}}, "grid", "Correct the beat grid")
 
 
 SEARCH_PARAMETERS = ("rho", "count")
@@ -623,14 +624,17 @@ def set_parameters(project: Project, **values) -> SetField:
 def set_method(project: Project, name: str) -> SetField:
     """Choose the generation method (its parameters are kept per method)."""
     make_method(name, project.method_parameters.get(name, {}))
-    return SetField({"method": name}, "parameters", f"Use method {name}")
+    # a round starts from the method's relevance: the rounds made with another start again
+    return SetField({"method": name, "feedback": {}}, "parameters", f"Use method {name}")
 
 
 def set_tags(project: Project, tags: dict[str, str]) -> SetField:
     """Restrict search and generation to dances with these tags (empty: every dance)."""
     if tags:
         tag_mask(project.library, tags)  # raises when no dance has them
-    return SetField({"tags": dict(tags)}, "parameters", "Filter dances by tag" if tags else "Clear the tag filter")
+    # the rounds searched other dances: they start again
+    return SetField({"tags": dict(tags), "feedback": {}}, "parameters",
+                    "Filter dances by tag" if tags else "Clear the tag filter")
 
 
 UNDO_LIMIT = 500

@@ -863,3 +863,38 @@ def test_a_song_saved_as_a_project_and_closed_leaves_no_autosave_to_offer(qtbot,
     opened = make_project(str(song))
     assert not autosave_path(opened).exists() and not autosave_path(Project.load(project)).exists()
     assert recover(opened, None) is opened
+
+
+def test_a_method_filter_or_grid_change_leaves_no_bar_selected_and_starts_the_rounds_again(window, qtbot):
+    """After two feedback rounds on a bar, each of a method, a tag filter and a meter change
+    (made in the Inspector by keyboard) leaves every panel with no bar selected; the bar's next
+    search is round 1 again, and an undo brings its rounds back."""
+    w = window
+    combo, tags, meter = w.inspector.method, w.inspector.tags, w.inspector.meter
+
+    def two_rounds():
+        click_bar(qtbot, w, 2)
+        qtbot.waitUntil(lambda: "round 1" in w.grid.info.text(), timeout=30000)
+        qtbot.keyClick(w.focusWidget(), Qt.Key_S)
+        qtbot.waitUntil(lambda: "round 2" in w.grid.info.text(), timeout=30000)
+
+    def changes():
+        combo.setFocus()
+        qtbot.keyClick(combo, Qt.Key_Down)
+        yield "method"
+        tags.setFocus()
+        qtbot.keyClick(tags, Qt.Key_Down)
+        yield "filter"
+        meter.setFocus()
+        qtbot.keyClick(meter.lineEdit(), Qt.Key_Up)
+        qtbot.keyClick(meter.lineEdit(), Qt.Key_Return)
+        yield "grid"
+    two_rounds()
+    for what in changes():
+        qtbot.waitUntil(lambda: not w.busy, timeout=120000)
+        assert w.selected_bar is None and w.timeline.selected is None, what
+        assert w.grid.title.text() == "Select a bar on the timeline" and w.grid.cells == [], what
+        assert w.project.feedback == {}, what
+        two_rounds()
+    w.undo.undo()  # the meter back, and the rounds made before it
+    assert w.project.feedback[2]["round"] == 2
