@@ -15,6 +15,7 @@ from core import kernels
 from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.music.beats import TRACKER_NAMES
+from core.plan import cost_text
 from core.project import (UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
                           set_tags, toggle_like)
 
@@ -604,8 +605,8 @@ class MainWindow(QMainWindow):
                 return
             project.adopt(made)
             self.show_warnings(made.warnings)
-            self.status(f"Generated with {made.plan.method}: {len(made.plan.placements)} placements, "
-                        f"total cost {made.plan.total_cost:.3f}")
+            self.status(f"Generated with {made.plan.method}: {len(made.plan.placements)} placements"
+                        + cost_text(made.plan))
             if not again:
                 self.prepare_edits(job)
 

@@ -198,6 +198,7 @@ def _parse_pins(pins: list[str], lib) -> dict[int, str]:
 def cmd_generate(args) -> None:
     from .fileio import atomic_write_text
     from .motion.bvh import write_bvh
+    from .plan import cost_text
     project = _project(args)
     song, lib = project.song, project.library
     pins = _parse_pins(args.pin, lib)
@@ -216,7 +217,7 @@ def cmd_generate(args) -> None:
         atomic_write_text(args.plan_json, json.dumps(data, indent=2) + "\n")
     pinned = sum(p.pinned for p in plan.placements)
     print(f"{args.out}: method {plan.method}, {song.n_bars} bars, {len(plan.placements)} placements "
-          f"({pinned} pinned), {dance.n_frames} frames at {dance.fps:g} fps, total cost {plan.total_cost:.4f}")
+          f"({pinned} pinned), {dance.n_frames} frames at {dance.fps:g} fps{cost_text(plan, 4)}")
     print(_metrics_text(project.quality_report(args.fps)))
 
 

@@ -20,7 +20,7 @@ overlaps. ``cost`` holds the method's own cost terms.
 
 JSON (``Plan.to_json``)::
 
-    {"method": NAME, "parameters": {...}, "total_cost": x,
+    {"method": NAME, "parameters": {...}, "total_cost": x or null (a method that minimises none),
      "placements": [{"start", "end", "dance", "mirrored", "source_start",
                      "source_end", "warp", "blend_in", "blend_out",
                      "segment": ID or null, "pinned", "cost": {...}}, ...],
@@ -170,7 +170,7 @@ class Plan:
     method: str
     parameters: dict
     placements: list[Placement]
-    total_cost: float
+    total_cost: float | None  # None: the method minimises no cost
     bar_based: bool = False
 
     def __post_init__(self) -> None:
@@ -237,7 +237,7 @@ class Plan:
         return replace(self, placements=out)
 
     def to_json(self) -> dict:
-        data = {"method": self.method, "parameters": dict(self.parameters), "total_cost": float(self.total_cost),
+        data = {"method": self.method, "parameters": dict(self.parameters), "total_cost": None if self.total_cost is None else float(self.total_cost),
                 "placements": [p.to_json() for p in self.placements], "segment_usage": self.segment_usage()}
         if self.bar_based:
             data["bars"] = [{"index": q, "start": p.start, "end": p.end, "segment": p.segment, "pinned": p.pinned,
@@ -253,8 +253,13 @@ class Plan:
         placements = [Placement.from_json(p, f"{where}: placement {i}") for i, p in enumerate(data["placements"])]
         try:
             return cls(str(data.get("method", "authoring")), dict(data.get("parameters") or {}), placements,
-                       float(data.get("total_cost", float("nan"))), "bars" in data)
+                       None if data.get("total_cost") is None else float(data["total_cost"]), "bars" in data)
         except PlanError as exc:
             raise PlanError(f"{where}: {exc}") from None
         except (TypeError, ValueError) as exc:
             raise PlanError(f"{where}: {exc}") from None
+
+
+def cost_text(plan: Plan, digits: int = 3) -> str:
+    """", total cost x" for a plan whose method minimises a cost, "" otherwise."""
+    return "" if plan.total_cost is None else f", total cost {plan.total_cost:.{digits}f}"

@@ -120,3 +120,14 @@ def test_the_synchroniser_drops_a_word_whose_emphasis_the_overlap_reaches_and_ho
     c = timed_word(2, 30.0, 31.0, 30.1, 1.0, beat=3.6)  # 3.5-4.5 s: 0.7 s after a ends
     assert join(a, c) and c.join == "slerp-hold" and a.end == c.start == pytest.approx(3.5)
     assert a.source[-2:] == pytest.approx([11.0, 11.0 + HOLD]) and a.blend_out == pytest.approx(0.7)
+
+
+def test_a_plan_of_the_choreographer_says_it_minimises_no_cost(two_level_plans):
+    """No "total cost 0.000": the plan's cost is none, in its JSON too, and reads back so."""
+    from core.plan import Plan, cost_text
+    _, free, _ = two_level_plans
+    assert free.total_cost is None and cost_text(free) == ""
+    data = free.to_json()
+    assert data["total_cost"] is None
+    import json
+    assert Plan.from_json(json.loads(json.dumps(data))).total_cost is None

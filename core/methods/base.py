@@ -181,7 +181,8 @@ class Method:
 
     def plan(self, placements: list[Placement], total_cost: float, bar_based: bool) -> Plan:
         """The method's Plan with the default join windows."""
-        return Plan(self.name, dict(self.params), placements, float(total_cost), bar_based).with_blends(TRANSITION)
+        return Plan(self.name, dict(self.params), placements, None if total_cost is None else float(total_cost),
+                    bar_based).with_blends(TRANSITION)
 
 
 def pin_placement(request: Request, pin: Pin, cost: dict | None = None) -> Placement:

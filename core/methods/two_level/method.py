@@ -83,7 +83,8 @@ class TwoLevel(Method):
         self.timings, self.chosen = session.timings, session.chosen
         # the synchroniser joins the words it overlaps; a pin's edges and a gap's first word
         # get the engine's correction window
-        return Plan(self.name, dict(self.params), placements, 0.0, bar_based=False).with_every_seam_joined(TRANSITION)
+        # a choreographer's sequence minimises no cost: the plan says none
+        return Plan(self.name, dict(self.params), placements, None, bar_based=False).with_every_seam_joined(TRANSITION)
 
     def step(self, request: Request, previous: Placement | None, start: float, end: float) -> Placement:
         """One word danced over [start, end), predicted from the previous placement, its
