@@ -244,7 +244,7 @@ def test_return_in_an_unchanged_meter_box_is_not_an_edit(window, qtbot):
     assert window.undo.count() == 0 and window.project.beats_per_bar is None
 
 
-def test_the_about_box_names_the_beat_tracker_licence(window, qtbot):
+def test_the_about_box_names_the_beat_tracker_and_pytorch_licences(window, qtbot):
     from PySide6.QtWidgets import QMessageBox
     help_menu = next(a.menu() for a in window.menuBar().actions() if a.text() == "&Help")
     next(a for a in help_menu.actions() if "About" in a.text()).trigger()
@@ -253,6 +253,9 @@ def test_the_about_box_names_the_beat_tracker_licence(window, qtbot):
     assert "librosa" in box.text()
     if load_madmom() is not None:
         assert "CC BY-NC-SA" in box.text()
+    import importlib.util
+    if importlib.util.find_spec("torch") is not None:
+        assert "torch" in box.text() and "BSD 3-Clause" in box.text()
     box.accept()
 
 
