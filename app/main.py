@@ -16,8 +16,9 @@ def gl_format():
     return fmt
 
 
-def make_project(path: str | None):
-    """The Project for a song or project file, or the demo."""
+def make_project(path: str | None, library: str | None = None):
+    """The Project for a song or project file, or the demo; a song dances with ``library`` (a
+    library file or folder; None: the demo's)."""
     from core.project import Project
     if path is None:
         from resources.demo import demo_song
@@ -27,7 +28,14 @@ def make_project(path: str | None):
     if not Path(path).is_file():
         from core.errors import AudioError
         raise AudioError(f"{path}: no such file")
-    return Project(song_path=path)
+    return Project(song_path=path, library_path=library)
+
+
+def last_library() -> str | None:
+    """The library the user last imported in the studio (its settings), while it is still there."""
+    from PySide6.QtCore import QSettings
+    path = QSettings("ChoreoStudio", "ChoreoStudio").value("library")
+    return str(path) if path and Path(str(path)).exists() else None
 
 
 # what the user edits in a document (not its file names or the plan the engine derives)
@@ -65,10 +73,11 @@ def recover(project, parent):
 
 
 def studio_window(file: str | None):
-    """The studio's window on ``file`` (a song or a project; None: the demo), with the work an
-    earlier session lost offered back (``recover``): a recovered document is a modified one."""
+    """The studio's window on ``file`` (a song, danced with the library last imported, or a
+    project; None: the demo), with the work an earlier session lost offered back (``recover``):
+    a recovered document is a modified one."""
     from .window import MainWindow
-    opened = make_project(file)
+    opened = make_project(file, last_library())
     project = recover(opened, None)
     return MainWindow(project, modified=project is not opened)
 

@@ -124,12 +124,15 @@ class MainWindow(QMainWindow):
         self.time_label = QLabel("")
         self.time_label.setObjectName("time-readout")
         self.time_label.setToolTip("Playhead: minutes:seconds and bar.beat")
+        self.library_label = QLabel("")
+        self.library_label.setObjectName("library-name")
         self.audio_label = QLabel(self.player.message)
         self.load_progress = QProgressBar()
         self.load_progress.setObjectName("load-progress")
         self.load_progress.setMinimumWidth(320)
         self.load_progress.hide()
         self.statusBar().addPermanentWidget(self.load_progress)
+        self.statusBar().addPermanentWidget(self.library_label)
         self.statusBar().addPermanentWidget(self.time_label)
         self.statusBar().addPermanentWidget(self.audio_label)
         self._actions()
@@ -256,6 +259,9 @@ class MainWindow(QMainWindow):
             return
         name = Path(self.project.path).stem if self.project.path else Path(self.project.song_path).stem
         self.setWindowTitle(f"Choreo Studio - {name}{'' if self.undo.isClean() else ' *'}")
+        library = self.project.library_path
+        self.library_label.setText(f"Library: {Path(library).name if library else 'demo'}")
+        self.library_label.setToolTip(library or "the built-in demo library")
 
     # -- loading ---------------------------------------------------------------------------------------
     def load_document(self, project: Project | None = None, remember: str | None = None) -> None:
@@ -806,6 +812,7 @@ class MainWindow(QMainWindow):
         def done(lib):
             dialog.close()
             dropped = self.project.use_library(lib, folder)
+            self.settings.setValue("library", folder)  # a song opened next dances with it
             # the history's pins and likes name the old library's moves: it cannot be undone into
             self.undo.clear()
             self.undo.resetClean()

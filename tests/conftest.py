@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-# every test run gets its own cache, so nothing leaks in from earlier runs
+# every test run gets its own cache and studio settings, so nothing leaks in from earlier runs
 os.environ.setdefault("CHOREO_CACHE", tempfile.mkdtemp(prefix="choreo-test-cache-"))
+os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="choreo-test-config-")
 # most tests are about other things than the tracker; the learned one runs in its own tests
 os.environ.setdefault("CHOREO_BEAT_TRACKER", "librosa")
 

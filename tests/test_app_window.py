@@ -280,6 +280,29 @@ def test_importing_a_folder_keeps_the_library_in_the_cache_not_in_the_folder(win
     assert window.project.plan is not None
 
 
+def test_the_library_in_use_is_named_and_a_song_opened_next_dances_with_it(window, qtbot, tmp_path,
+                                                                           demo_song_path):
+    """The status bar names the library; after an import from the File menu, a song opened as
+    ``choreo-studio SONG`` does opens with that library, not the demo's."""
+    from PySide6.QtWidgets import QFileDialog
+    from app.main import studio_window
+    w = window
+    label = w.statusBar().findChild(type(w.time_label), "library-name")
+    assert label.text() == "Library: demo"
+    folder = dance_folder(tmp_path, w.project.library, 2)
+    import unittest.mock
+    with unittest.mock.patch.object(QFileDialog, "getExistingDirectory", lambda *a, **k: str(folder)):
+        file_menu = next(a.menu() for a in w.menuBar().actions() if a.text() == "&File")
+        next(a for a in file_menu.actions() if "library" in a.text()).trigger()
+        qtbot.waitUntil(lambda: w.project.library_path == str(folder) and not w.busy, timeout=60000)
+    assert label.text() == f"Library: {folder.name}" and label.toolTip() == str(folder)
+    later = studio_window(str(demo_song_path))
+    qtbot.addWidget(later, before_close_func=lambda w: w.undo.setClean())
+    assert later.project.library_path == str(folder)
+    qtbot.waitUntil(lambda: later.ready, timeout=60000)
+    assert {d.name for d in later.project.library.dances} == {"d0", "d1"}
+
+
 def test_the_import_dialog_cancels(window, qtbot, tmp_path):
     from PySide6.QtWidgets import QProgressDialog, QPushButton
     folder = dance_folder(tmp_path, window.project.library, 4)
