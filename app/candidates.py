@@ -19,6 +19,32 @@ PLAIN = "border: 3px solid #3a3d46;"
 SELECTED = "border: 3px solid #ffd25a;"
 
 
+class ElidedLabel(QLabel):
+    """A one-line label that shortens its text in the middle to fit its width (the end of a move's
+    name, its bar, is what tells it from its neighbours), whole in the tooltip."""
+
+    def __init__(self, parent=None) -> None:
+        super().__init__("", parent)
+        self.full = ""
+        # a long name must not widen the panel: it is shortened instead
+        self.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
+
+    def set_full_text(self, text: str, bold: bool = False) -> None:
+        self.full = text
+        font = self.font()
+        font.setBold(bold)
+        self.setFont(font)
+        self.setToolTip(text)
+        self._fit()
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        self._fit()
+
+    def _fit(self) -> None:
+        self.setText(self.fontMetrics().elidedText(self.full, Qt.ElideMiddle, max(self.width() - 2, 0)))
+
+
 class CandidateCell(QFrame):
     clicked = Signal(int)
     likeClicked = Signal(int)
@@ -29,10 +55,8 @@ class CandidateCell(QFrame):
         self.segment_id: str | None = None
         self.view = DanceView(self, interactive=False)
         self.view.setMinimumSize(96, 80)
-        self.label = QLabel("", self)
+        self.label = ElidedLabel(self)
         self.label.setAlignment(Qt.AlignLeft | Qt.AlignVCenter)
-        # a long segment name must not widen the panel: it is cut, and whole in the tooltip
-        self.label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
         self.like = QToolButton(self)
         self.like.setIcon(icon(draw_heart))
         self.like.setCheckable(True)
@@ -54,9 +78,7 @@ class CandidateCell(QFrame):
         style = SELECTED if selected else LIKED if liked else PLAIN
         self.setStyleSheet(f"CandidateCell {{ {style} }}")
         self.like.setChecked(liked)
-        text = self.segment_id or ""
-        self.label.setText(f"<b>{text}</b>" if selected else text)
-        self.label.setToolTip(text)
+        self.label.set_full_text(self.segment_id or "", bold=selected)
 
 
 class CandidateGrid(QWidget):

@@ -13,6 +13,7 @@ from .glyphs import draw_pin
 RULER = 18
 SOURCE_STRIP = 4  # px: the colour of each bar's source dance, along the bottom
 LABEL_STEPS = (1, 2, 4, 5, 8, 10, 16, 20, 25, 50, 100, 200, 500, 1000)
+LEGIBLE = 4  # characters of a move's name a bar shows at least, or none
 
 
 def source_colour(name: str) -> QColor:
@@ -23,6 +24,12 @@ def source_colour(name: str) -> QColor:
 def label_step(bar_px: float, label_px: float) -> int:
     """Label every n-th bar, n the first of LABEL_STEPS whose spacing fits the widest label."""
     return next((n for n in LABEL_STEPS if n * bar_px >= label_px), LABEL_STEPS[-1])
+
+
+def legible(shown: str, name: str) -> bool:
+    """A shortened name says something: the whole name, or at least LEGIBLE characters of it
+    (at a zoom where not even that fits a bar shows no name rather than an ellipsis)."""
+    return bool(shown) and (shown == name or len(shown.replace("\N{HORIZONTAL ELLIPSIS}", "")) >= LEGIBLE)
 
 
 class Timeline(QWidget):
@@ -154,9 +161,9 @@ class Timeline(QWidget):
             if k in self.pinned and room >= 12:
                 draw_pin(p, QRectF(x, h - SOURCE_STRIP - 16, 13, 13))
                 x, room = x + 15, room - 15
-            if k < len(self.labels) and room >= 24:  # the segment's name, shortened to fit
+            text = metrics.elidedText(self.labels[k], Qt.ElideMiddle, int(room)) if k < len(self.labels) else ""
+            if legible(text, self.labels[k] if k < len(self.labels) else ""):  # the move's name, shortened
                 p.setPen(QColor(140, 200, 255) if k in self.pinned else QColor(170, 170, 180))
-                text = metrics.elidedText(self.labels[k], Qt.ElideMiddle, int(room))
                 p.drawText(QRectF(x, h - SOURCE_STRIP - 18, room, 16), Qt.AlignLeft | Qt.AlignVCenter, text)
 
     def event(self, event) -> bool:

@@ -102,3 +102,17 @@ def test_the_minus_and_plus_keys_change_the_candidates_per_round_within_four_to_
     before = w.project.count
     qtbot.keyClick(box.lineEdit(), Qt.Key_Minus)  # typed into the editor, not a shortcut
     assert w.project.count == before
+
+
+def test_candidate_names_keep_their_bar_and_tell_the_moves_apart(window, qtbot):
+    """A name too long for its cell is shortened in the middle: the bar at its end still shows,
+    so no two cells read alike; the tooltip has the whole name."""
+    w = window
+    w.resize(900, 700)
+    click_bar(qtbot, w, 2)
+    qtbot.waitUntil(lambda: len(w.grid.cells) >= 4, timeout=30000)
+    shown = [c.label.text() for c in w.grid.cells]
+    for cell, text in zip(w.grid.cells, shown):
+        assert cell.label.toolTip() == cell.segment_id
+        assert text.endswith(cell.segment_id[-2:]) and cell.label.fontMetrics().horizontalAdvance(text) <= cell.label.width()
+    assert len(set(shown)) == len(shown)

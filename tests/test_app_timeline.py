@@ -91,3 +91,11 @@ def test_time_readout_formats_minutes_seconds_bar_and_beat():
     assert time_readout(0.6, grid) == "00:00.6  bar 0.1"
     assert time_readout(1.55, grid) == "00:01.6  bar 0.3"
     assert time_readout(75.25, grid) == "01:15.2  bar 49.3"
+
+
+def test_a_bar_too_narrow_for_a_few_letters_of_its_move_shows_no_name():
+    from app.timeline import legible
+    assert legible("demo_05_126bpm:12", "demo_05_126bpm:12") and legible("ab", "ab")  # whole names
+    assert legible("demo\N{HORIZONTAL ELLIPSIS}m:12", "demo_05_126bpm:12")
+    assert not legible("d\N{HORIZONTAL ELLIPSIS}2", "demo_05_126bpm:12") and not legible("\N{HORIZONTAL ELLIPSIS}", "x" * 9)
+    assert not legible("", "demo_05_126bpm:12")
