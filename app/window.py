@@ -574,7 +574,7 @@ class MainWindow(QMainWindow):
             self.generate_again = True
             return
         self.busy = True
-        self.status("Generating…")
+        self.statusBar().showMessage("Generating…")  # kept until the work ends, however long
         # what the worker computes is fixed here (``GenerationJob``): the document may change while
         # it runs (the method chosen again, say), and a plan of a method the dialog below was not
         # made for would train a model with no progress shown
@@ -624,6 +624,7 @@ class MainWindow(QMainWindow):
             if dialog is not None and not cancel.is_set():
                 dialog.setValue(int(1000 * fraction))
                 dialog.setLabelText(message)
+                self.statusBar().showMessage(message)  # the status bar says what the dialog says
 
         self.run(lambda report: job.run(report, cancel.is_set), done, failed, progress)
 

@@ -924,3 +924,27 @@ def test_a_method_filter_or_grid_change_leaves_no_bar_selected_and_starts_the_ro
         two_rounds()
     w.undo.undo()  # the meter back, and the rounds made before it
     assert w.project.feedback[2]["round"] == 2
+
+
+def test_a_long_preparation_keeps_saying_what_it_does_in_the_status_bar(window, qtbot, monkeypatch):
+    """Past the 8 s a passing message lasts, the status bar still says what the preparation
+    dialog says; the result replaces it."""
+    import time
+    from PySide6.QtWidgets import QProgressDialog
+    from core.methods.authoring import Authoring
+    w = window
+
+    def prepare(self, library, progress=None):
+        for epoch in range(1, 11):
+            progress(epoch / 10, f"training: epoch {epoch}/10")
+            time.sleep(0.95)
+    monkeypatch.setattr(Authoring, "needs_preparation", lambda self, library: True)
+    monkeypatch.setattr(Authoring, "prepare", prepare)
+    qtbot.keyClick(w, Qt.Key_G)
+    qtbot.waitUntil(lambda: w.findChild(QProgressDialog, "method-preparation") is not None, timeout=10000)
+    dialog = w.findChild(QProgressDialog, "method-preparation")
+    qtbot.wait(8500)
+    assert w.busy and w.statusBar().currentMessage() == dialog.labelText()
+    assert w.statusBar().currentMessage().startswith("training: epoch")
+    qtbot.waitUntil(lambda: not w.busy, timeout=30000)
+    assert w.statusBar().currentMessage().startswith("Generated with authoring")
