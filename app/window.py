@@ -88,6 +88,8 @@ class MainWindow(QMainWindow):
         self.generate_again = False  # a Generate asked for while one was running
         self.candidates_of: dict[int, list[str]] = {}
         self.busy = False
+        self.searching = False  # a feedback round is being found on a worker
+        self.searches = 0  # counts the changes that make a round found before them stale
         self.preparing: threading.Event | None = None  # stops the idle work after a generate, while it runs
         self.ready = False
         self.positions: np.ndarray | None = None
@@ -347,6 +349,7 @@ class MainWindow(QMainWindow):
             self.candidates_of.clear()
             self.grid.clear()
             self.selected_bar = None
+            self.searches += 1
             try:
                 self.show_song()
             except ChoreoError as exc:
@@ -470,26 +473,46 @@ class MainWindow(QMainWindow):
         self.seek(float(self.project.song.grid.bars[q, 0]))
 
     def search(self) -> None:
+        """The selected bar's next feedback round, found on a worker with its previews (the window
+        and the previews go on meanwhile), shown when it comes back."""
         if self.selected_bar is None or not self.ready:
             self.status("Select a bar first")
             return
-        try:
-            result = self.project.search(self.selected_bar)
-        except ChoreoError as exc:
-            self.error(str(exc))
+        if self.searching:
             return
-        ids = [self.project.library.segments[m].id for m in result.candidates]
-        self.candidates_of[self.selected_bar] = ids
-        self.last_search = result
-        self.show_candidates(self.selected_bar, ids, result.round, result.diversity)
-        # made while the user looks at the candidates, so that the bar's next round computes none
-        project = self.project
-        self.run(lambda progress: project.ready_next_round(result), lambda *_: None, self.error)
+        self.searching = True
+        self.statusBar().showMessage("Searching…")
+        project, bar, searches = self.project, self.selected_bar, self.searches
+
+        def work(progress):
+            result = project.next_round(bar)
+            ids = [project.library.segments[m].id for m in result.candidates]
+            return result, ids, [project.preview(bar, i) for i in ids]
+
+        def done(found):
+            self.searching = False
+            self.statusBar().clearMessage()
+            if project is not self.project or searches != self.searches:
+                return  # found on another document, grid, method or filter
+            result, ids, clips = found
+            project.record_round(bar, result)
+            self.candidates_of[bar] = ids
+            self.last_search = result
+            if bar == self.selected_bar:
+                self.show_candidates(bar, ids, result.round, result.diversity, clips)
+            # made while the user looks at the candidates, so that the bar's next round computes none
+            self.run(lambda progress: project.ready_next_round(result), lambda *_: None, self.error)
+
+        def failed(message):
+            self.searching = False
+            self.error(message)
+
+        self.run(work, done, failed)
 
     def show_candidates(self, q: int, ids: list[str], round_index: int | None = None,
-                        diversity: float | None = None) -> None:
+                        diversity: float | None = None, clips: list | None = None) -> None:
         lib = self.project.library
-        clips = [self.project.preview(q, segment_id) for segment_id in ids]
+        clips = clips or [self.project.preview(q, segment_id) for segment_id in ids]
         from core.search import diversity as div
         state = self.project.feedback.get(q, {"round": 1})
         self.grid.show_candidates(q, state["round"] - 1 if round_index is None else round_index,

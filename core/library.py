@@ -559,6 +559,10 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     if use_cache and cached.is_file():
         try:
             lib = load_library(cached)
+            # the same dances imported from another folder: what was skipped is named in this one
+            built_from = lib.source
+            lib.skipped = [(str(folder / Path(f).name), why.replace(built_from, str(folder)) if built_from else why)
+                           for f, why in lib.skipped]
             lib.source = str(folder)
             if lib.standing is None:  # cached before imports kept them: measured once more, and kept
                 from .stitch import library_standing

@@ -330,21 +330,31 @@ class Project:
         return dropped
 
     def search(self, bar: int) -> SearchResult:
-        """The next feedback round of ``bar`` with its current likes; records what it showed.
+        """The next feedback round of ``bar`` with its current likes; records what it showed."""
+        result = self.next_round(bar)
+        self.record_round(bar, result)
+        return result
+
+    def next_round(self, bar: int) -> SearchResult:
+        """The next feedback round of ``bar`` with its current likes, the document unchanged (safe
+        in a worker while the document is not edited; ``record_round`` then records it).
 
         The current method says where the round starts from (its relevance and
         admissible segments): loudness for the authoring fill, the nearest music
         cluster for music similarity."""
         lib = self.library
-        state = self.feedback.setdefault(bar, {"round": 0, "shown": []})
+        state = self.feedback.get(bar, {"round": 0, "shown": []})
         shown = [lib.index(i) for i in state["shown"]]
         liked = [lib.index(i) for i in self.likes.get(bar, [])]
         rel, allowed = self.method_object().candidates(self.request(), bar)
-        result = search_round(lib, rel, shown, liked, state["round"], self.count, self.rho, allowed)
-        state["shown"] = state["shown"] + [lib.segments[m].id for m in result.candidates]
+        return search_round(lib, rel, shown, liked, state["round"], self.count, self.rho, allowed)
+
+    def record_round(self, bar: int, result: SearchResult) -> None:
+        """``result`` (``next_round`` of ``bar``) was shown: the bar's next round follows it."""
+        state = self.feedback.setdefault(bar, {"round": 0, "shown": []})
+        state["shown"] = state["shown"] + [self.library.segments[m].id for m in result.candidates]
         state["round"] += 1
         self.changed("feedback")
-        return result
 
     def preview(self, bar: int, segment_id: str) -> tuple:
         """(skeleton, joint positions [T, J, 3], fps) of a library segment resized to ``bar``, its

@@ -36,6 +36,7 @@ def test_a_liked_move_stays_in_the_strip_after_its_round_and_set_pins_it(window,
     liked = w.grid.cells[1].segment_id
     qtbot.mouseDClick(w.grid.cells[1].view, Qt.LeftButton)
     qtbot.mouseClick(w.grid.search, Qt.LeftButton)
+    qtbot.waitUntil(lambda: not w.searching, timeout=30000)
     assert w.grid.info.text().startswith("round 2") and liked not in [c.segment_id for c in w.grid.cells]
     chip = next(c for c in w.grid.chips if c.segment_id == liked)
     qtbot.mouseClick(chip, Qt.LeftButton)
@@ -116,3 +117,36 @@ def test_candidate_names_keep_their_bar_and_tell_the_moves_apart(window, qtbot):
         assert cell.label.toolTip() == cell.segment_id
         assert text.endswith(cell.segment_id[-2:]) and cell.label.fontMetrics().horizontalAdvance(text) <= cell.label.width()
     assert len(set(shown)) == len(shown)
+
+
+def test_a_feedback_round_is_found_while_the_window_goes_on(window, qtbot, monkeypatch):
+    """A slow round (here 1.5 s) is found on a worker: the window keeps painting its views, the
+    bar's previews included, and the round shows when it comes back."""
+    import time
+    from PySide6.QtCore import QEvent, QObject
+    from core.project import Project
+    w = window
+    click_bar(qtbot, w, 2)
+    slow = Project.next_round
+
+    def next_round(self, bar):
+        time.sleep(1.5)
+        return slow(self, bar)
+    monkeypatch.setattr(Project, "next_round", next_round)
+
+    class Paints(QObject):
+        count = 0
+
+        def eventFilter(self, obj, event):
+            self.count += event.type() == QEvent.Paint
+            return False
+    paints = Paints()
+    view = w.grid.cells[0].view
+    view.installEventFilter(paints)
+    qtbot.keyClick(w.focusWidget(), Qt.Key_S)
+    assert w.searching and "Searching" in w.statusBar().currentMessage()
+    qtbot.wait(1000)
+    assert w.searching and paints.count >= 5  # a preview still playing, a frame every few ms
+    view.removeEventFilter(paints)
+    qtbot.waitUntil(lambda: not w.searching, timeout=30000)
+    assert w.grid.info.text().startswith("round 2") and w.project.feedback[2]["round"] == 2

@@ -49,6 +49,7 @@ def test_an_edited_parameter_is_an_undoable_step_that_regenerates_and_is_saved(w
     w = window
     pinned = w.project.library.segments[9].id
     w.select_bar(1)
+    qtbot.waitUntil(lambda: not w.searching, timeout=30000)
     w.grid.selected = pinned
     w.grid.set_button.click()
     qtbot.keyClick(w, Qt.Key_G)

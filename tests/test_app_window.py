@@ -36,6 +36,7 @@ def test_once_the_first_dance_is_made_the_studio_loads_the_layer_steps_compiled_
 def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp_path):
     w = window
     w.select_bar(2)
+    searched(qtbot, w)
     first = list(w.grid.cells)
     assert len(first) == 6 and w.grid.info.text().startswith("round 1")
     liked = first[1].segment_id
@@ -43,6 +44,7 @@ def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp
     assert w.project.likes == {2: [liked]}
     assert first[1].like.isChecked()
     w.grid.search.click()
+    qtbot.waitUntil(lambda: not w.searching, timeout=30000)
     second = [c.segment_id for c in w.grid.cells]
     assert w.grid.info.text().startswith("round 2") and not set(second) & {c.segment_id for c in first}
     chosen = second[0]
@@ -83,6 +85,7 @@ def test_choosing_another_method_regenerates_with_the_pins_kept(window, qtbot):
     w = window
     pinned = w.project.library.segments[9].id
     w.select_bar(1)
+    searched(qtbot, w)
     w.grid.selected = pinned
     w.grid.set_button.click()
     combo = w.inspector.method
@@ -150,6 +153,7 @@ def test_a_paused_studio_repaints_nothing_until_the_frame_to_show_changes(window
 def test_the_looping_previews_rest_while_a_worker_computes(window, qtbot, monkeypatch):
     import time
     window.select_bar(2)
+    searched(qtbot, window)
     qtbot.waitUntil(lambda: 2 in window.candidates_of, timeout=30000)
     paints = PaintCounter(window.grid.cells[0].view)
     qtbot.waitUntil(lambda: paints.count >= 3, timeout=5000)  # a preview plays
@@ -334,6 +338,7 @@ def test_opening_a_recent_file_over_unsaved_changes_asks_first(window, qtbot, de
     w = window
     w._remember(str(demo_song_path))
     w.select_bar(1)
+    searched(qtbot, w)
     qtbot.mouseDClick(w.grid.cells[0].view, Qt.LeftButton)  # a like: an unsaved change
     assert not w.undo.isClean()
     before = w.project
@@ -395,11 +400,17 @@ def test_an_autosave_with_newer_edits_is_offered_and_recovered(qtbot, tmp_path, 
     assert recovered.likes == {2: ["x:1"]} and recovered.path == str(document)
 
 
+def searched(qtbot, w):
+    """Wait for the feedback round the window is finding on a worker, if any."""
+    qtbot.waitUntil(lambda: not w.searching, timeout=30000)
+
+
 def click_bar(qtbot, w, k):
     """A real mouse click in the middle of bar ``k`` on the timeline."""
     from PySide6.QtCore import QPoint
     x = float(w.timeline.x_of(w.project.song.grid.bars[k].mean()))
     qtbot.mouseClick(w.timeline, Qt.LeftButton, pos=QPoint(int(x), w.timeline.height() // 2))
+    searched(qtbot, w)  # the bar's round, found on a worker
 
 
 def test_the_keyboard_drives_the_studio_from_launch_and_after_a_bar_click(window, qtbot):
@@ -407,11 +418,14 @@ def test_the_keyboard_drives_the_studio_from_launch_and_after_a_bar_click(window
     assert w.focusWidget() is w.timeline  # not the beats-per-bar box, which would swallow keys
     qtbot.keyClick(w.focusWidget(), Qt.Key_Right)
     assert w.selected_bar == 0
+    searched(qtbot, w)
     click_bar(qtbot, w, 3)
     assert w.selected_bar == 3 and w.focusWidget() is w.timeline
     qtbot.keyClick(w.focusWidget(), Qt.Key_Right)
+    searched(qtbot, w)
     assert w.selected_bar == 4 and w.grid.title.text() == "Bar 4: candidates"
     qtbot.keyClick(w.focusWidget(), Qt.Key_S)
+    searched(qtbot, w)
     assert w.grid.info.text().startswith("round 2")
     qtbot.keyClick(w.focusWidget(), Qt.Key_Return)  # Set: the selected candidate pinned
     assert w.project.pins == {4: w.grid.selected}
@@ -675,6 +689,7 @@ def test_the_idle_work_after_a_generate_gives_way_to_the_next_one(window, qtbot,
     qtbot.waitUntil(lambda: not w.busy and w.preparing is not None and len(calls) == 1, timeout=30000)
     pinned = w.project.library.segments[9].id
     w.select_bar(1)
+    searched(qtbot, w)
     w.grid.selected = pinned
     w.grid.set_button.click()
     w.generate_action.trigger()
@@ -696,6 +711,7 @@ def test_every_method_of_the_method_box_generates_with_the_pin_kept_and_no_error
     w.project.method_parameters["two-level"] = {"epochs": 2, "autoencoder_epochs": 4}  # a quick training
     pinned = w.project.library.segments[9].id
     w.select_bar(1)
+    searched(qtbot, w)
     w.grid.selected = pinned
     w.grid.set_button.click()
     combo = w.inspector.method
@@ -791,7 +807,9 @@ def test_neither_the_studio_nor_the_command_line_reads_a_private_field_of_the_pr
     w.show()
     qtbot.waitUntil(lambda: w.ready, timeout=60000)
     w.select_bar(2)
+    searched(qtbot, w)
     w.grid.search.click()
+    qtbot.waitUntil(lambda: not w.searching, timeout=30000)
     w.grid.selected = w.grid.cells[0].segment_id
     w.grid.set_button.click()
     w.preview_candidate(w.grid.cells[1].segment_id)

@@ -109,6 +109,20 @@ def test_a_bad_file_is_skipped_and_named_and_strict_refuses_the_folder(tmp_path,
         build_library(tmp_path, bpm=100, strict=True)
 
 
+def test_the_same_dances_imported_from_another_folder_name_that_folder(tmp_path, demo_library):
+    """The second import comes from the cache (the same content): what it skipped is in the new folder."""
+    import shutil
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    write_bvh(first / "good.bvh", demo_library.dances[0].motion)
+    (first / "aa_bad.bvh").write_text("HIERARCHY\nROOT x\n{")
+    build_library(first, bpm=100)
+    shutil.copytree(first, second)
+    lib = build_library(second, bpm=100)
+    assert lib.source == str(second)
+    assert lib.skipped == [(str(second / "aa_bad.bvh"), f"{second / 'aa_bad.bvh'}: no MOTION section")]
+
+
 def test_a_folder_with_nothing_importable_lists_every_reason(tmp_path):
     (tmp_path / "a.bvh").write_text("HIERARCHY\nROOT x\n{")
     (tmp_path / "b.bvh").write_text("not a bvh")
