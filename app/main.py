@@ -100,9 +100,15 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     window.show()
     code = app.exec()
-    from PySide6.QtCore import QThreadPool
-    QThreadPool.globalInstance().waitForDone(10000)  # a worker still generating ends before Qt does
+    finish_workers()
     return code
+
+
+def finish_workers() -> None:
+    """After the window closed: the workers it cancelled end before Qt does (a worker left
+    running would report to objects Qt has deleted)."""
+    from PySide6.QtCore import QThreadPool
+    QThreadPool.globalInstance().waitForDone(10000)
 
 
 if __name__ == "__main__":

@@ -89,6 +89,7 @@ class MainWindow(QMainWindow):
         self.candidates_of: dict[int, list[str]] = {}
         self.busy = False
         self.searching = False  # a feedback round is being found on a worker
+        self.generation_cancel: threading.Event | None = None  # stops the Generate running
         self.searches = 0  # counts the changes that make a round found before them stale
         self.preparing: threading.Event | None = None  # stops the idle work after a generate, while it runs
         self.ready = False
@@ -428,6 +429,8 @@ class MainWindow(QMainWindow):
         return run_task(work, alive(done), alive(failed), progress and alive(progress))
 
     def push(self, command) -> None:
+        if self.closed:  # an editor's last commit as the window goes: no document to edit
+            return
         try:
             self.undo.push(DocCommand(self.project, command))
         except ChoreoError as exc:
@@ -608,7 +611,7 @@ class MainWindow(QMainWindow):
             self.busy = False
             self.error(str(exc))
             return
-        cancel = threading.Event()
+        cancel = self.generation_cancel = threading.Event()  # also set when the window closes
         dialog = None
         if job.needs_preparation():  # e.g. a model to train on this library, once
             dialog = QProgressDialog(f"Preparing {job.method.title} for this library…", "Cancel", 0, 1000, self)
@@ -958,8 +961,9 @@ class MainWindow(QMainWindow):
             event.ignore()
             return
         self.closed = True
-        if self.preparing is not None:
-            self.preparing.set()
+        for work in (self.preparing, self.generation_cancel):  # a worker still running stops at once
+            if work is not None:
+                work.set()
         self.frame_timer.stop()
         self.autosave_timer.stop()
         self.project.unsubscribe(self.on_project_changed)

@@ -966,3 +966,46 @@ def test_a_long_preparation_keeps_saying_what_it_does_in_the_status_bar(window, 
     assert w.statusBar().currentMessage().startswith("training: epoch")
     qtbot.waitUntil(lambda: not w.busy, timeout=30000)
     assert w.statusBar().currentMessage().startswith("Generated with authoring")
+
+
+QUIT_WHILE_TRAINING = """
+import sys, time
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QApplication, QProgressDialog
+app = QApplication(sys.argv[:1])
+from app.main import finish_workers, studio_window
+w = studio_window(None)
+w.project.method_parameters["two-level"] = {"epochs": 400, "autoencoder_epochs": 400}  # minutes of training
+w.show()
+asked = []
+def quit_when_training():
+    if w.ready and not asked:
+        asked.append(1)
+        w.change_method("two-level")
+    dialog = w.findChild(QProgressDialog, "method-preparation")
+    if dialog is None or "epoch" not in dialog.labelText():
+        return QTimer.singleShot(100, quit_when_training)
+    w.undo.setClean()  # nothing to save: the question would wait for an answer
+    print("quitting", flush=True)
+    start = time.monotonic()
+    w.close()
+    app.quit()
+    app.exec_started = start
+QTimer.singleShot(100, quit_when_training)
+app.exec()
+finish_workers()
+print(f"quit in {time.monotonic() - app.exec_started:.2f} s", flush=True)
+"""
+
+
+def test_quitting_while_the_two_level_method_trains_ends_the_process_at_once_and_quietly():
+    """A real studio process quits during a training of several minutes: the training stops at its
+    next batch, the process ends within a few seconds and prints no traceback."""
+    pytest.importorskip("torch")
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-c", QUIT_WHILE_TRAINING], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "quitting" in proc.stdout, proc.stderr
+    took = float(proc.stdout.split("quit in ")[1].split(" s")[0])
+    assert took < 5.0
+    assert "Traceback" not in proc.stderr and "deleted" not in proc.stderr, proc.stderr

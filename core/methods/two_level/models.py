@@ -133,6 +133,9 @@ def _epochs(model: nn.Module, inputs: torch.Tensor, targets: torch.Tensor, loss_
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * len(batch)
+            if progress is not None and start + BATCH < len(inputs):
+                # within an epoch too: a cancel (the user quits) is heard after one batch
+                progress((epoch + (start + BATCH) / len(inputs)) / epochs, f"{what}: epoch {epoch + 1} of {epochs}")
         schedule.step()
         log.train.append(total / len(inputs))
         if validation is not None:
