@@ -528,6 +528,25 @@ def _import_files(jobs: list[tuple], progress: Progress, cancelled: Callable[[],
         return results
 
 
+def _folder_files(folder: Path) -> tuple[set[str], list[tuple[str, str]]]:
+    """The names of the files in ``folder``, and (path, why) of each ``.bvh`` entry that cannot be
+    read as one (a link to nothing, a loop of links, a folder named so)."""
+    present, unreadable = set(), []
+    for entry in os.scandir(folder):
+        dance = Path(entry.name).suffix.lower() == ".bvh"
+        try:
+            if entry.is_file():
+                present.add(entry.name)
+            elif dance:
+                what = "a link to a file that is not there" if entry.is_symlink() and not os.path.exists(entry.path) \
+                    else "not a file"
+                unreadable.append((entry.path, f"{entry.path}: {what}"))
+        except OSError as exc:
+            if dance:
+                unreadable.append((entry.path, f"{entry.path}: {exc.strerror or exc}"))
+    return present, unreadable
+
+
 def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: bool = False,
                   beats_per_bar: int | None = None, progress: Progress | None = None,
                   use_cache: bool = True, cancelled: Callable[[], bool] | None = None,
@@ -545,10 +564,12 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
     folder = Path(folder)
     if not folder.is_dir():
         raise LibraryError(f"{folder}: not a folder")
-    present = {e.name for e in os.scandir(folder) if e.is_file()}
+    present, unreadable = _folder_files(folder)
     files = sorted(folder / name for name in present if Path(name).suffix.lower() == ".bvh")
+    if unreadable and strict:
+        raise LibraryError(unreadable[0][1])
     if not files:
-        raise LibraryError(f"{folder}: holds no .bvh files")
+        raise LibraryError(f"{folder}: holds no .bvh files" if not unreadable else _nothing_imported(folder, unreadable))
     report = progress or (lambda f, m: None)
     key_parts = [LIBRARY_VERSION, json.dumps([bpm, mirror, beats_per_bar, resolve_tracker(), strict]).encode()]
     for f in files:
@@ -561,8 +582,8 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
             lib = load_library(cached)
             # the same dances imported from another folder: what was skipped is named in this one
             built_from = lib.source
-            lib.skipped = [(str(folder / Path(f).name), why.replace(built_from, str(folder)) if built_from else why)
-                           for f, why in lib.skipped]
+            lib.skipped = unreadable + [(str(folder / Path(f).name), why.replace(built_from, str(folder))
+                                         if built_from else why) for f, why in lib.skipped if Path(f).name in present]
             lib.source = str(folder)
             if lib.standing is None:  # cached before imports kept them: measured once more, and kept
                 from .stitch import library_standing
@@ -577,7 +598,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         except LibraryError:
             pass
 
-    skipped: list[tuple[str, str]] = []
+    skipped: list[tuple[str, str]] = list(unreadable)
 
     def skip(f: Path, exc: Exception) -> None:
         if strict:
@@ -629,7 +650,7 @@ def build_library(folder: str | os.PathLike, bpm: float | None = None, mirror: b
         save_library(cached, lib)
     # the joins do not depend on the song: computed (and cached) once, as part of the import
     library_graph(lib, lambda f, m: report(0.9 + 0.1 * f, m))
-    report(1.0, f"{len(segments)} segments from {len(files) - len(skipped)} files"
+    report(1.0, f"{len(segments)} segments from {len(files) + len(unreadable) - len(skipped)} files"
                 + (f", {len(skipped)} skipped" if skipped else ""))
     return lib
 
@@ -709,6 +730,9 @@ def load_library(path: str | os.PathLike, progress: Progress | None = None) -> L
     except (OSError, ValueError, KeyError, EOFError, UnicodeDecodeError, zipfile.BadZipFile) as exc:
         raise LibraryError(f"{path}: not a Choreo Studio library ({exc})") from None
     if meta.get("version") != LIBRARY_VERSION.decode():
+        if _format_number(meta.get("version")) > _format_number(LIBRARY_VERSION.decode()):
+            raise LibraryError(f"{path}: library format {meta.get('version')} was made by a newer Choreo Studio "
+                               f"(this one reads {LIBRARY_VERSION.decode()}); the file is left as it is")
         return _rebuild(path, meta, progress)
     try:
         return _library_from(path, arrays, meta)
@@ -772,6 +796,12 @@ def _optional_number(meta: dict, key: str) -> float | None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
         raise ValueError(f"header field '{key}' is {value!r}, not a number")
     return float(value)
+
+
+def _format_number(version) -> int:
+    """4 of "library-4"; 0 for a version that does not say (an older file)."""
+    text = str(version or "")
+    return int(text.rsplit("-", 1)[1]) if text.startswith("library-") and text.rsplit("-", 1)[1].isdigit() else 0
 
 
 def _rebuild(path: Path, meta: dict, progress: Progress | None) -> Library:

@@ -384,3 +384,20 @@ def test_the_least_shape_distance_is_the_least_over_its_rows_and_computes_each_r
     assert len(lib._shape_rows) == 4  # a call's own rows stay until it is done
     np.testing.assert_allclose(lib.least_shape_distance([11]), direct([11]), rtol=1e-9, atol=1e-9)
     assert len(lib._shape_rows) == 3
+
+
+def test_a_link_to_nothing_and_a_loop_of_links_are_skipped_with_their_reasons(tmp_path, demo_library):
+    """Both are listed like any unreadable file, the rest imported; --strict refuses the folder."""
+    write_bvh(tmp_path / "good.bvh", demo_library.dances[0].motion)
+    (tmp_path / "b.bvh").symlink_to("/nonexistent/x.bvh")
+    (tmp_path / "b2.bvh").symlink_to(tmp_path / "b3.bvh")
+    (tmp_path / "b3.bvh").symlink_to(tmp_path / "b2.bvh")
+    for _ in range(2):  # the second import comes from the cache: the same list
+        lib = build_library(tmp_path, bpm=100)
+        assert [d.name for d in lib.dances] == ["good"]
+        why = dict(lib.skipped)
+        assert why[str(tmp_path / "b.bvh")] == f"{tmp_path / 'b.bvh'}: a link to a file that is not there"
+        assert "Too many levels of symbolic links" in why[str(tmp_path / "b2.bvh")]
+        assert set(why) == {str(tmp_path / n) for n in ("b.bvh", "b2.bvh", "b3.bvh")}
+    with pytest.raises(LibraryError, match="b.bvh|b2.bvh|b3.bvh"):
+        build_library(tmp_path, bpm=100, strict=True)

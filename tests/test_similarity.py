@@ -107,6 +107,23 @@ def test_a_library_of_an_older_format_is_rebuilt_from_its_folder_or_refused(styl
         load_library(tmp_path / "orphan.choreolib")
 
 
+def test_a_library_of_a_newer_format_is_refused_and_left_as_it_is(styles, tmp_path):
+    from core.errors import LibraryError
+    lib, _, folder = styles
+    save_library(tmp_path / "new.choreolib", lib)
+    with np.load(tmp_path / "new.choreolib") as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(arrays["meta"].tobytes().decode())
+    meta["version"], meta["source"] = "library-99", str(folder)
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    with open(tmp_path / "future.choreolib", "wb") as fh:
+        np.savez(fh, **arrays)
+    before = (tmp_path / "future.choreolib").read_bytes()
+    with pytest.raises(LibraryError, match="future.choreolib: library format library-99 was made by a newer"):
+        load_library(tmp_path / "future.choreolib")
+    assert (tmp_path / "future.choreolib").read_bytes() == before
+
+
 def test_a_library_without_music_says_similarity_cannot_run(demo_song_path, tmp_path):
     from core.methods import MethodError
     from resources.demo import demo_library_folder
