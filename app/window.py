@@ -283,6 +283,7 @@ class MainWindow(QMainWindow):
         def work(progress):
             progress(0.05, "analysing the song (beats, bars, meter)")
             song = project.song
+            outside = project.outside_song()
             progress(0.5, "loading the dance library")
             job = project.generation_job()
             progress(0.8, "making the dance")
@@ -291,10 +292,13 @@ class MainWindow(QMainWindow):
                 job.run(lambda f, m: progress(0.8 + 0.15 * f, m))
             progress(0.95, "decoding the song for playback")
             from core.music.audio import load_playback
-            return song, job, made, self.player.converted(*load_playback(project.song_path))
+            return song, job, made, self.player.converted(*load_playback(project.song_path)), outside
 
         def done(result):
-            song, job, made, (samples, rate) = result
+            song, job, made, (samples, rate), outside = result
+            if outside:  # bars past the song's end: what the plan left out already, now said
+                project.drop_outside_song()
+                self.error("The project opened, but some of its fields were dropped:\n" + "\n".join(outside))
             self.busy = False
             self.load_progress.hide()
             if project is not self.project:

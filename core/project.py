@@ -163,7 +163,11 @@ class Project:
                 grid = grid.with_meter(self.beats_per_bar,
                                        strongest_phase(self._raw_song.features.beat_accent, self.beats_per_bar))
             if self.first_downbeat is not None:
-                grid = grid.with_meter(first_downbeat=int(np.argmin(np.abs(grid.beats - self.first_downbeat))))
+                beats = grid.beats
+                if not beats[0] - 1.0 <= self.first_downbeat <= beats[-1]:
+                    raise ProjectError(f"field 'grid.first_downbeat': {self.first_downbeat:g} s is not within the "
+                                       f"song's beats ({beats[0]:.2f}-{beats[-1]:.2f} s)")
+                grid = grid.with_meter(first_downbeat=int(np.argmin(np.abs(beats - self.first_downbeat))))
             if self.tempo_factor != 1.0:
                 grid = grid.scaled_tempo(self.tempo_factor)
             self._song, self._song_key = self._raw_song.regrid(grid), key
@@ -189,6 +193,18 @@ class Project:
         pins = [Pin(float(bars[q, 0]), float(bars[q, 1]), seg) for q, seg in sorted(self.pins.items())
                 if q < song.n_bars]
         return Request(song, lib, pins, tag_mask(lib, self.tags) if self.tags else None)
+
+    def outside_song(self) -> list[str]:
+        """A warning for each bar the document's pins, likes and feedback name past the song's last
+        bar (``drop_outside_song`` drops them); needs the song's analysis."""
+        n = self.song.n_bars
+        return [f"field '{name}.{q}': the song has bars 0-{n - 1}, so bar {q} is dropped"
+                for name in ("pins", "likes", "feedback") for q in sorted(getattr(self, name)) if q >= n]
+
+    def drop_outside_song(self) -> None:
+        n = self.song.n_bars
+        for name in ("pins", "likes", "feedback"):
+            setattr(self, name, {q: v for q, v in getattr(self, name).items() if q < n})
 
     @property
     def song_analysed(self) -> bool:

@@ -1009,3 +1009,20 @@ def test_quitting_while_the_two_level_method_trains_ends_the_process_at_once_and
     took = float(proc.stdout.split("quit in ")[1].split(" s")[0])
     assert took < 5.0
     assert "Traceback" not in proc.stderr and "deleted" not in proc.stderr, proc.stderr
+
+
+def test_a_project_pinning_a_bar_past_the_songs_end_opens_and_says_so(window, qtbot, tmp_path, demo_song_path):
+    """The pin on bar 999 of a song of a few dozen bars is dropped with a message naming it; the
+    pin on a real bar stays."""
+    import json
+    from core.project import Project
+    segment = window.project.library.segments[4].id
+    project = Project(song_path=str(demo_song_path))
+    project.pins = {2: segment, 999: segment}
+    path = tmp_path / "far.choreo"
+    project.save(path)
+    window.open_path(str(path))
+    qtbot.waitUntil(lambda: window.project.path == str(path) and window.ready and not window.busy, timeout=60000)
+    assert "field 'pins.999': the song has bars 0-" in window.last_error and "bar 999 is dropped" in window.last_error
+    assert window.project.pins == {2: segment}
+    assert json.loads(path.read_text())["pins"]["999"] == segment  # the file is as it was until saved

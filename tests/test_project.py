@@ -169,3 +169,10 @@ def test_another_library_keeps_the_pins_and_likes_it_has_and_drops_the_others(de
     assert project.pins == {1: ids[0]} and project.likes == {1: [ids[0]]}
     assert project.feedback == {1: {"round": 1, "shown": [ids[0]]}}
     assert project.library is smaller and project.library_path == "/somewhere" and events == ["library"]
+
+
+def test_a_first_downbeat_past_the_song_is_refused_naming_the_field(demo_song_path):
+    project = Project(song_path=str(demo_song_path))
+    project.first_downbeat = 1e9
+    with pytest.raises(ProjectError, match=r"field 'grid.first_downbeat': 1e\+09 s is not within the song's beats"):
+        project.song
