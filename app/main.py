@@ -25,9 +25,11 @@ def make_project(path: str | None, library: str | None = None):
         return Project(song_path=str(demo_song()))
     if path.endswith(".choreo"):
         return Project.load(path)
-    if not Path(path).is_file():
+    from core.fileio import not_a_file
+    why = not_a_file(path)
+    if why:
         from core.errors import AudioError
-        raise AudioError(f"{path}: no such file")
+        raise AudioError(f"{path}: {why}")
     return Project(song_path=path, library_path=library)
 
 

@@ -329,8 +329,9 @@ def cmd_render(args) -> None:
         raise ChoreoError(f"--size {args.size}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
     if not (16 <= w <= 7680 and 16 <= h <= 4320):
         raise ChoreoError(f"--size {args.size}: width and height must be within 16x16..7680x4320")
-    if args.audio and not Path(args.audio).is_file():
-        raise ChoreoError(f"{args.audio}: no such file")
+    from .fileio import not_a_file
+    if args.audio and not_a_file(args.audio):
+        raise ChoreoError(f"{args.audio}: {not_a_file(args.audio)}")
     motion = drop_static_root(read_bvh(args.dance))
     export_video(motion, args.out, args.audio, (w, h), args.fps, args.camera,
                  progress=lambda f: _progress(f, "rendering"))

@@ -98,3 +98,23 @@ def load_npz_mapped(path: str | os.PathLike) -> dict:
             out[name] = np.empty(shape, dtype) if size == 0 else \
                 np.memmap(path, dtype=dtype, mode="r", offset=fh.tell(), shape=shape, order="F" if fortran else "C")
     return out
+
+
+def not_a_file(path: str | os.PathLike) -> str | None:
+    """Why ``path`` is not a regular file one can read ("no such file", "a folder, not a file",
+    "a named pipe (FIFO), not a file", ...), or None when it is one."""
+    import stat
+    p = Path(path)
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        return "a link to a file that is not there" if p.is_symlink() else "no such file"
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    if stat.S_ISREG(mode):
+        return None
+    for test, what in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+                       (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device")):
+        if test(mode):
+            return f"{what}, not a file"
+    return "not a regular file"

@@ -189,3 +189,11 @@ def test_evaluate_says_when_the_plans_library_is_not_there(demo_song_path, demo_
     assert f"its library '{tmp_path / 'gone'}' is not there; give one with --library" in proc.stderr
     ok = choreo("evaluate", out, "--audio", demo_song_path, "--plan", plan, "--library", demo_lib_file, "--json")
     assert "largest_step_ratio" in json.loads(ok.stdout)
+
+
+def test_a_folder_or_a_pipe_given_as_the_song_is_named_for_what_it_is(tmp_path):
+    import os
+    os.mkfifo(tmp_path / "pipe.wav")
+    for path, what in ((tmp_path, "a folder, not a file"), (tmp_path / "pipe.wav", "a named pipe (FIFO), not a file")):
+        proc = choreo("analyze", path, check=False)
+        assert proc.returncode != 0 and f"{path}: {what}" in proc.stderr and "Traceback" not in proc.stderr

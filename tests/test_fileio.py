@@ -23,3 +23,16 @@ def test_a_truncated_archive_is_refused(tmp_path):
     (tmp_path / "cut.npz").write_bytes(data[:len(data) // 2])
     with pytest.raises((ValueError, zipfile.BadZipFile)):
         load_npz_mapped(tmp_path / "cut.npz")
+
+
+def test_not_a_file_says_what_a_path_is_instead(tmp_path):
+    import os
+    from core.fileio import not_a_file
+    (tmp_path / "song.wav").write_bytes(b"x")
+    os.mkfifo(tmp_path / "pipe.wav")
+    (tmp_path / "link.wav").symlink_to(tmp_path / "gone.wav")
+    assert not_a_file(tmp_path / "song.wav") is None
+    assert not_a_file(tmp_path) == "a folder, not a file"
+    assert not_a_file(tmp_path / "pipe.wav") == "a named pipe (FIFO), not a file"
+    assert not_a_file(tmp_path / "link.wav") == "a link to a file that is not there"
+    assert not_a_file(tmp_path / "none.wav") == "no such file"

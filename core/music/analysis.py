@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import cache
 from ..errors import AudioError
+from ..fileio import not_a_file
 from .audio import SAMPLE_RATE, load_audio
 from .beats import resolve_tracker, track_librosa, track_madmom
 from .climax import bar_means, climax_curve, roughness
@@ -187,8 +188,9 @@ def analyze_song(path: str | os.PathLike, beats_per_bar: int | None = None, firs
     Raises AudioError for unreadable files, silence, or too few beats for one bar.
     """
     path = Path(path)
-    if not path.is_file():
-        raise AudioError(f"{path}: no such file")
+    why = not_a_file(path)
+    if why:
+        raise AudioError(f"{path}: {why}")
     tracker = resolve_tracker(tracker)
     key = cache.content_key(path, ANALYSIS_VERSION, repr(bpm).encode(), tracker.encode())
     stored = cache.load_arrays("songs", key) if use_cache else None

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import AudioError
+from ..fileio import not_a_file
 
 SAMPLE_RATE = 22050
 log = logging.getLogger("choreo")
@@ -22,8 +23,9 @@ def decode(path: str | os.PathLike, sr: int = SAMPLE_RATE) -> tuple[np.ndarray, 
     in stereo at ``sr`` Hz.
     """
     path = Path(path)
-    if not path.is_file():
-        raise AudioError(f"{path}: no such file")
+    why = not_a_file(path)
+    if why:
+        raise AudioError(f"{path}: {why}")
     import soundfile as sf
     try:
         data, native_sr = sf.read(str(path), dtype="float32", always_2d=True)
