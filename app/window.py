@@ -16,7 +16,7 @@ from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.music.beats import TRACKER_NAMES
 from core.plan import cost_text
-from core.project import (UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
+from core.project import (NO_LIBRARY, UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
                           set_tags, toggle_like)
 
 from .audio import Player
@@ -784,9 +784,12 @@ class MainWindow(QMainWindow):
     def relink(self, project: Project) -> bool:
         """Ask for files that have moved; False when the user gives up."""
         for missing in project.missing_files():
-            found, _ = QFileDialog.getOpenFileName(self, f"Where is {Path(missing).name}?", str(Path(missing).parent))
+            if missing == NO_LIBRARY:
+                found, _ = QFileDialog.getOpenFileName(self, "Which library does this project dance with?")
+            else:
+                found, _ = QFileDialog.getOpenFileName(self, f"Where is {Path(missing).name}?", str(Path(missing).parent))
             if not found:
-                self.error(f"{missing}: not found; the project was not opened")
+                self.error(f"{missing or 'the library'}: not found; the project was not opened")
                 return False
             if missing == project.song_path:
                 project.song_path = found

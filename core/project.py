@@ -52,6 +52,9 @@ VERSION = 2
 log = logging.getLogger("choreo")
 
 
+NO_LIBRARY = ""  # ``Project.library_path`` of a project whose library field could not be read
+
+
 class ProjectError(ChoreoError):
     pass
 
@@ -138,6 +141,8 @@ class Project:
     @property
     def library(self) -> Library:
         if self._library is None:
+            if self.library_path == NO_LIBRARY:
+                raise ProjectError(f"{self.path}: no library chosen (its field 'library' could not be read)")
             if self.library_path is None:
                 from resources.demo import demo_library_path
                 self._library = open_library(demo_library_path())
@@ -456,6 +461,10 @@ class Project:
             return str(moved) if moved.exists() else p
 
         project = cls(song_path=locate("song"), library_path=locate("library"), path=str(path))
+        if data.get("library") is not None and not isinstance(data["library"], str):
+            # not silently another library: none, until the user says which
+            project.library_path = NO_LIBRARY
+            _dropped(project, "library", f"{data['library']!r} is not the path of a library; choose its library")
         for name, read in _FIELD_READERS:
             try:
                 read(project, data, version)
@@ -464,8 +473,10 @@ class Project:
         return project
 
     def missing_files(self) -> list[str]:
-        """The song and library paths that do not exist (for a relink dialog)."""
-        return [p for p in (self.song_path, self.library_path) if p is not None and not Path(p).exists()]
+        """The song and library paths that do not exist (for a relink dialog); ``NO_LIBRARY`` when
+        the project names no usable library."""
+        return [p for p in (self.song_path, self.library_path)
+                if p is not None and (p == NO_LIBRARY or not Path(p).exists())]
 
 
 # -- reading a project file field by field --------------------------------------------------------

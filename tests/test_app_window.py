@@ -1026,3 +1026,22 @@ def test_a_project_pinning_a_bar_past_the_songs_end_opens_and_says_so(window, qt
     assert "field 'pins.999': the song has bars 0-" in window.last_error and "bar 999 is dropped" in window.last_error
     assert window.project.pins == {2: segment}
     assert json.loads(path.read_text())["pins"]["999"] == segment  # the file is as it was until saved
+
+
+def test_a_project_naming_no_usable_library_asks_which_one(window, qtbot, tmp_path, demo_song_path, monkeypatch):
+    import json
+    from PySide6.QtWidgets import QFileDialog
+    from core.project import Project
+    from resources.demo import demo_library_path
+    path = tmp_path / "odd.choreo"
+    Project(song_path=str(demo_song_path)).save(path)
+    data = json.loads(path.read_text())
+    data["library"] = 7
+    path.write_text(json.dumps(data))
+    asked = []
+    chosen = str(demo_library_path())
+    monkeypatch.setattr(QFileDialog, "getOpenFileName", lambda parent, title, *a: (asked.append(title), (chosen, ""))[1])
+    window.open_path(str(path))
+    qtbot.waitUntil(lambda: window.project.path == str(path) and window.ready and not window.busy, timeout=60000)
+    assert asked == ["Which library does this project dance with?"]
+    assert window.project.library_path == chosen and "field 'library' dropped" in window.last_error

@@ -176,3 +176,17 @@ def test_a_first_downbeat_past_the_song_is_refused_naming_the_field(demo_song_pa
     project.first_downbeat = 1e9
     with pytest.raises(ProjectError, match=r"field 'grid.first_downbeat': 1e\+09 s is not within the song's beats"):
         project.song
+
+
+def test_a_library_field_that_is_no_path_leaves_the_project_with_no_library_not_the_demo(tmp_path, demo_song_path):
+    from core.project import NO_LIBRARY
+    path = tmp_path / "odd.choreo"
+    Project(song_path=str(demo_song_path)).save(path)
+    data = json.loads(path.read_text())
+    data["library"] = 7
+    path.write_text(json.dumps(data))
+    project = Project.load(path)
+    assert any("field 'library' dropped: 7 is not the path of a library" in w for w in project.load_warnings)
+    assert project.library_path == NO_LIBRARY and project.missing_files() == [NO_LIBRARY]
+    with pytest.raises(ProjectError, match="no library chosen"):
+        project.library
