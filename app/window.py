@@ -15,6 +15,7 @@ from core import kernels
 from core.cache import cache_dir
 from core.errors import ChoreoError
 from core.music.beats import TRACKER_NAMES
+from core.logs import logged_warnings
 from core.plan import cost_text
 from core.project import (NO_LIBRARY, UNDO_LIMIT, Project, clear_pins, set_grid, set_method, set_parameters, set_pin,
                           set_tags, toggle_like)
@@ -282,7 +283,8 @@ class MainWindow(QMainWindow):
 
         def work(progress):
             progress(0.05, "analysing the song (beats, bars, meter)")
-            song = project.song
+            with logged_warnings() as heard:  # e.g. a file that decodes short, also from the cache
+                song = project.song
             outside = project.outside_song()
             progress(0.5, "loading the dance library")
             job = project.generation_job()
@@ -292,10 +294,10 @@ class MainWindow(QMainWindow):
                 job.run(lambda f, m: progress(0.8 + 0.15 * f, m))
             progress(0.95, "decoding the song for playback")
             from core.music.audio import load_playback
-            return song, job, made, self.player.converted(*load_playback(project.song_path)), outside
+            return song, job, made, self.player.converted(*load_playback(project.song_path)), outside, heard
 
         def done(result):
-            song, job, made, (samples, rate), outside = result
+            song, job, made, (samples, rate), outside, heard = result
             if outside:  # bars past the song's end: what the plan left out already, now said
                 project.drop_outside_song()
                 self.error("The project opened, but some of its fields were dropped:\n" + "\n".join(outside))
@@ -308,7 +310,7 @@ class MainWindow(QMainWindow):
             self.player.load(samples, rate)
             self.show_song(fit=True)
             self.project.adopt(made)
-            self.show_warnings(made.warnings)
+            self.show_warnings(heard + made.warnings)
             self.ready = True
             # the layer steps' compiled loop, once the studio is up (its 0.6 s held up the launch)
             kernels.load_in_background()

@@ -18,21 +18,18 @@ show them; the command line prints them as they come.
 """
 from __future__ import annotations
 
-import logging
-import threading
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Iterator
+from typing import TYPE_CHECKING, Callable
 
 from .errors import Cancelled
+from .logs import logged_warnings
 from .plan import Plan
 
 if TYPE_CHECKING:
     from .project import Project, StitchedDance
 
 Progress = Callable[[float, str], None]
-log = logging.getLogger("choreo")
 
 
 @dataclass(frozen=True)
@@ -63,24 +60,6 @@ def with_time_left(progress: Progress | None, cancelled: Callable[[], bool] = la
             eta = time_left(time.monotonic() - start, fraction)
             progress(fraction, f"{message} ({eta})" if eta else message)
     return report
-
-
-@contextmanager
-def logged_warnings() -> Iterator[list[str]]:
-    """The messages of warnings the ``choreo`` logger gets from this thread while the block runs."""
-    caught: list[str] = []
-    me = threading.get_ident()
-
-    class Keep(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            if record.thread == me and record.levelno >= logging.WARNING:
-                caught.append(record.getMessage())
-    handler = Keep()
-    log.addHandler(handler)
-    try:
-        yield caught
-    finally:
-        log.removeHandler(handler)
 
 
 class GenerationJob:

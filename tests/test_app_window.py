@@ -1045,3 +1045,23 @@ def test_a_project_naming_no_usable_library_asks_which_one(window, qtbot, tmp_pa
     qtbot.waitUntil(lambda: window.project.path == str(path) and window.ready and not window.busy, timeout=60000)
     assert asked == ["Which library does this project dance with?"]
     assert window.project.library_path == chosen and "field 'library' dropped" in window.last_error
+
+
+def test_a_song_that_decodes_short_says_so_in_the_studio_each_time_it_opens(window, qtbot, tmp_path):
+    import soundfile as sf
+    from PySide6.QtWidgets import QMessageBox
+    from conftest import SR, click_track
+    sf.write(str(tmp_path / "full.wav"), click_track(120, 20.0), SR)
+    raw = (tmp_path / "full.wav").read_bytes()
+    (tmp_path / "half.wav").write_bytes(raw[:len(raw) // 2])
+    said = "half.wav: only 10.0 s of the declared 20.0 s could be decoded"
+    for _ in range(2):  # the second time, the analysis comes from the cache
+        window.open_path(str(tmp_path / "half.wav"))
+        qtbot.waitUntil(lambda: window.findChild(QMessageBox, "generation-warnings") is not None, timeout=60000)
+        box = window.findChild(QMessageBox, "generation-warnings")
+        assert said in box.text()
+        box.close()
+        qtbot.waitUntil(lambda: window.findChild(QMessageBox, "generation-warnings") is None, timeout=5000)
+        window.undo.setClean()
+        window.open_path(str(window.project.song_path).replace("half.wav", "full.wav"))
+        qtbot.waitUntil(lambda: window.project.song_path.endswith("full.wav") and window.ready, timeout=60000)

@@ -172,6 +172,27 @@ def test_a_partly_decodable_file_says_how_much_was_used(tmp_path, caplog):
     assert "half.wav: only 5.0 s of the declared 10.0 s could be decoded" in caplog.text
 
 
+def test_a_short_decode_is_said_again_each_time_its_cached_analysis_is_used(tmp_path, caplog):
+    """The second analysis of a file that decodes short comes from the cache and says it too, as
+    does ``choreo generate`` of it afterwards."""
+    import subprocess
+    import sys
+    from conftest import click_track
+    from core.music.analysis import analyze_song
+    sf.write(str(tmp_path / "full.wav"), click_track(120, 20.0), SR)
+    raw = (tmp_path / "full.wav").read_bytes()
+    (tmp_path / "half.wav").write_bytes(raw[:len(raw) // 2])
+    said = "half.wav: only 10.0 s of the declared 20.0 s could be decoded"
+    for _ in range(2):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="choreo"):
+            song = analyze_song(tmp_path / "half.wav")
+        assert said in caplog.text and song.features.duration == pytest.approx(10.0, abs=0.05)
+    proc = subprocess.run([sys.executable, "-m", "core.cli", "generate", str(tmp_path / "half.wav"), "--out",
+                           str(tmp_path / "d.bvh")], capture_output=True, text=True)
+    assert proc.returncode == 0 and said in proc.stderr, proc.stderr
+
+
 def test_white_noise_gets_a_warning_that_the_grid_is_uncertain(tmp_path, caplog):
     from core.music.analysis import analyze_song
     noise = np.random.default_rng(0).standard_normal(SR * 20).astype(np.float32) * 0.2

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +11,7 @@ import numpy as np
 from .. import cache
 from ..errors import AudioError
 from ..fileio import not_a_file
+from ..logs import logged_warnings
 from .audio import SAMPLE_RATE, load_audio
 from .beats import resolve_tracker, track_librosa, track_madmom
 from .climax import bar_means, climax_curve, roughness
@@ -18,7 +19,7 @@ from .grid import BarGrid, make_grid, nearest_beat, strongest_phase
 from .meter import MeterEstimate, detect_meter, rhythm_profiles
 
 HOP = 512
-ANALYSIS_VERSION = b"song-analysis-6"
+ANALYSIS_VERSION = b"song-analysis-7"  # 7: the decoding warnings kept
 SILENCE_RMS = 1e-4
 # below this, the onset envelope hardly repeats at the beat period: the grid is a guess
 # (white noise scores about 0.05, a click track 0.7, the demo and style songs about 0.9)
@@ -34,7 +35,8 @@ class SongFeatures:
     (rise of low-frequency energy, < 200 Hz, within two frames of each beat), duration s,
     beat_periodicity: the onset envelope's normalised autocorrelation at the beat period,
     tracker: which beat tracker made the beats, meter / meter_confidence: the detected
-    beats per bar (3 or 4) and its confidence in [0, 1).
+    beats per bar (3 or 4) and its confidence in [0, 1); warnings: what decoding the file
+    warned about (kept with the cached analysis, said again each time it is used).
     With the madmom tracker, beat_accent is its downbeat probability at each beat.
     """
 
@@ -48,6 +50,7 @@ class SongFeatures:
     tracker: str = "librosa"
     meter: int = 4
     meter_confidence: float = 0.0
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -196,12 +199,18 @@ def analyze_song(path: str | os.PathLike, beats_per_bar: int | None = None, firs
     stored = cache.load_arrays("songs", key) if use_cache else None
     if stored is not None:
         scalars = {k: float(stored.pop(k)) for k in ("duration", "beat_periodicity", "meter_confidence")}
-        labels = {"tracker": str(stored.pop("tracker")), "meter": int(stored.pop("meter"))}
+        labels = {"tracker": str(stored.pop("tracker")), "meter": int(stored.pop("meter")),
+                  "warnings": tuple(str(w) for w in stored.pop("warnings"))}
         features = SongFeatures(**stored, **scalars, **labels)
+        for message in features.warnings:  # said when the file was decoded, and each time since
+            log.warning("%s", message)
     else:
-        features = song_features(load_audio(path), SAMPLE_RATE, bpm, tracker)
+        with logged_warnings() as decoding:
+            samples = load_audio(path)
+        features = replace(song_features(samples, SAMPLE_RATE, bpm, tracker), warnings=tuple(decoding))
         if use_cache:
-            cache.save_arrays("songs", key, {k: np.asarray(v) for k, v in features.__dict__.items()})
+            arrays = {k: np.asarray(v) for k, v in features.__dict__.items() if k != "warnings"}
+            cache.save_arrays("songs", key, {**arrays, "warnings": np.array(features.warnings, dtype=str)})
     if features.rms.max(initial=0) < SILENCE_RMS:
         raise AudioError(f"{path}: the song is silent, there are no beats to dance to")
     beats_per_bar = beats_per_bar or features.meter
