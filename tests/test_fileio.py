@@ -36,3 +36,47 @@ def test_not_a_file_says_what_a_path_is_instead(tmp_path):
     assert not_a_file(tmp_path / "pipe.wav") == "a named pipe (FIFO), not a file"
     assert not_a_file(tmp_path / "link.wav") == "a link to a file that is not there"
     assert not_a_file(tmp_path / "none.wav") == "no such file"
+
+
+def test_a_write_that_fails_names_the_file_asked_for_not_the_temporary_one(tmp_path, monkeypatch):
+    import errno
+    import os
+    import pytest
+    from core.fileio import atomic_write_bytes
+    target = tmp_path / "dance.bvh"
+    real_fdopen = os.fdopen
+
+    class Full:
+        def __init__(self, fh):
+            self.fh = fh
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.fh.close()
+
+        def write(self, data):
+            raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(os, "fdopen", lambda fd, mode: Full(real_fdopen(fd, mode)))
+    with pytest.raises(OSError) as caught:
+        atomic_write_bytes(target, b"data")
+    assert caught.value.filename == str(target) and caught.value.strerror == "No space left on device"
+    assert list(tmp_path.iterdir()) == []  # no temporary file left, nothing written
+
+
+def test_a_write_into_a_read_only_folder_names_the_file_asked_for(tmp_path):
+    import os
+    import pytest
+    from core.fileio import atomic_write_bytes
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if os.access(locked, os.W_OK):
+            pytest.skip("running as a user who may write anywhere")
+        with pytest.raises(OSError) as caught:
+            atomic_write_bytes(locked / "dance.bvh", b"data")
+        assert caught.value.filename == str(locked / "dance.bvh")
+    finally:
+        locked.chmod(0o700)
