@@ -83,11 +83,7 @@ def test_choreograph_a_bar_generate_undo_redo_save_and_export(window, qtbot, tmp
 
 def test_choosing_another_method_regenerates_with_the_pins_kept(window, qtbot):
     w = window
-    pinned = w.project.library.segments[9].id
-    w.select_bar(1)
-    searched(qtbot, w)
-    w.grid.selected = pinned
-    w.grid.set_button.click()
+    pinned = set_from_grid(qtbot, w, 1, w.project.library.segments[9].id)
     combo = w.inspector.method
     index = combo.findData("random")
     combo.setCurrentIndex(index)
@@ -400,6 +396,15 @@ def test_an_autosave_with_newer_edits_is_offered_and_recovered(qtbot, tmp_path, 
     assert recovered.likes == {2: ["x:1"]} and recovered.path == str(document)
 
 
+def set_from_grid(qtbot, w, bar: int, segment_id: str) -> str:
+    """Select ``bar``, make ``segment_id`` the grid's selected move and press Set: the bar pinned to it."""
+    w.select_bar(bar)
+    searched(qtbot, w)
+    w.grid.selected = segment_id
+    w.grid.set_button.click()
+    return segment_id
+
+
 def searched(qtbot, w):
     """Wait for the feedback round the window is finding on a worker, if any."""
     qtbot.waitUntil(lambda: not w.searching, timeout=30000)
@@ -709,11 +714,7 @@ def test_every_method_of_the_method_box_generates_with_the_pin_kept_and_no_error
     from core.methods import METHODS
     w = window
     w.project.method_parameters["two-level"] = {"epochs": 2, "autoencoder_epochs": 4}  # a quick training
-    pinned = w.project.library.segments[9].id
-    w.select_bar(1)
-    searched(qtbot, w)
-    w.grid.selected = pinned
-    w.grid.set_button.click()
+    pinned = set_from_grid(qtbot, w, 1, w.project.library.segments[9].id)
     combo = w.inspector.method
     for name in list(METHODS)[1:]:
         if METHODS[name].unavailable():
