@@ -40,8 +40,8 @@ from scipy.spatial.transform import Rotation
 
 from .errors import ChoreoError
 from .library import Library
-from .motion.feet import (SPEED_ON, contact_evidence, fade_frames, hold_planted_feet, hold_weights, hysteresis, knee_directions,
-                          standing_heights)
+from .motion.feet import (SPEED_ON, contact_evidence, fade_frames, hold_planted_feet, hold_weights,
+                          hysteresis, knee_directions, standing_heights)
 from .motion.features import headings, yaw_matrices
 from .motion.kinematics import forward_kinematics, joint_positions, resample
 from .motion.skeleton import Motion
