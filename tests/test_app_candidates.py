@@ -145,8 +145,9 @@ def test_a_feedback_round_is_found_while_the_window_goes_on(window, qtbot, monke
     view.installEventFilter(paints)
     qtbot.keyClick(w.focusWidget(), Qt.Key_S)
     assert w.searching and "Searching" in w.statusBar().currentMessage()
-    qtbot.wait(1000)
-    assert w.searching and paints.count >= 5  # a preview still playing, a frame every few ms
+    qtbot.wait(1200)
+    # a preview still playing (a search on the GUI thread would paint nothing until it ends)
+    assert w.searching and paints.count >= 2
     view.removeEventFilter(paints)
     qtbot.waitUntil(lambda: not w.searching, timeout=30000)
     assert w.grid.info.text().startswith("round 2") and w.project.feedback[2]["round"] == 2

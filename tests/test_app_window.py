@@ -876,20 +876,28 @@ def test_work_recovered_after_a_killed_session_is_modified_until_saved(qtbot, tm
     saved = autosave_path(Project(song_path=str(song)))
     assert saved.is_file()
 
-    def answer(button):
+    asked = []
+
+    def answer(button, tries=200):
+        """Click ``button`` of the question once it shows, for ten seconds at most."""
         box = QApplication.activeModalWidget()
-        if isinstance(box, QMessageBox):
+        if isinstance(box, QMessageBox) and box.button(button) is not None:
+            asked.append(box.text())
             qtbot.mouseClick(box.button(button), Qt.LeftButton)
-        else:
-            QTimer.singleShot(50, lambda: answer(button))
+        elif tries:
+            QTimer.singleShot(50, lambda: answer(button, tries - 1))
     QTimer.singleShot(50, lambda: answer(QMessageBox.Yes))
     w = studio_window(str(song))
     qtbot.addWidget(w, before_close_func=lambda w: w.undo.setClean())
     w.show()
-    qtbot.waitUntil(lambda: w.ready, timeout=60000)
+    w.activateWindow()
+    qtbot.waitUntil(lambda: w.ready and w.isActiveWindow(), timeout=60000)
+    assert len(asked) == 1 and "Recover them?" in asked[0]
     assert len(w.project.pins) == 1 and w.windowTitle().endswith(" *")
     QTimer.singleShot(50, lambda: answer(QMessageBox.Cancel))
     qtbot.keyClick(w, Qt.Key_Q, Qt.ControlModifier)
+    qtbot.waitUntil(lambda: len(asked) == 2, timeout=15000)
+    assert "Save the changes" in asked[1]
     assert w.isVisible() and saved.is_file()  # asked, and the answer kept both
 
 
